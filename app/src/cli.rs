@@ -1,0 +1,71 @@
+//! Command-line arguments.
+
+use std::path::PathBuf;
+
+use clap::{Args, Parser, Subcommand};
+
+/// Whole-body hybrid visual servoing of a mobile manipulator (Li & Xiong 2020).
+#[derive(Debug, Parser)]
+#[command(name = "hvs", version, about, long_about = None)]
+pub struct Cli {
+    /// What to do.
+    #[command(subcommand)]
+    pub command: Command,
+}
+
+/// The subcommands.
+#[derive(Debug, Subcommand)]
+pub enum Command {
+    /// Print forward kinematics and Jacobians of a mobile manipulator at one configuration.
+    Inspect(InspectArgs),
+}
+
+/// `hvs inspect`.
+#[derive(Debug, Args)]
+pub struct InspectArgs {
+    /// URDF of the robot (default: the embedded Bulldog-like base + UR5 + gripper + camera).
+    #[arg(long, value_name = "PATH")]
+    pub urdf: Option<PathBuf>,
+    /// Arm joint positions in rad, shoulder first: Q1,Q2,Q3,Q4,Q5,Q6.
+    #[arg(long, value_name = "Q1,..,Q6", allow_hyphen_values = true, value_parser = parse_list)]
+    pub q: NumberList,
+    /// Base pose in the world: X,Y,ALPHA (m, m, rad).
+    #[arg(long, value_name = "X,Y,ALPHA", allow_hyphen_values = true, value_parser = parse_list)]
+    pub base: Option<NumberList>,
+    /// Print one JSON object instead of a readable summary.
+    #[arg(long)]
+    pub json: bool,
+    /// Robot base link (on the ground, x forward).
+    #[arg(long, value_name = "LINK", default_value = "base_footprint")]
+    pub base_link: String,
+    /// First link of the arm (the frame of the arm Jacobian).
+    #[arg(long, value_name = "LINK", default_value = "ur5_base_link")]
+    pub arm_base_link: String,
+    /// Arm flange link.
+    #[arg(long, value_name = "LINK", default_value = "flange")]
+    pub flange_link: String,
+    /// Gripper (tool centre point) link.
+    #[arg(long, value_name = "LINK", default_value = "gripper_tcp")]
+    pub gripper_link: String,
+    /// Camera optical frame link (OpenCV convention).
+    #[arg(long, value_name = "LINK", default_value = "camera_optical_frame")]
+    pub camera_link: String,
+}
+
+/// A comma-separated list of finite numbers, as one argument value.
+#[derive(Debug, Clone, PartialEq)]
+pub struct NumberList(pub Vec<f64>);
+
+fn parse_list(s: &str) -> Result<NumberList, String> {
+    s.split(',')
+        .map(|item| {
+            let item = item.trim();
+            match item.parse::<f64>() {
+                Ok(x) if x.is_finite() => Ok(x),
+                Ok(_) => Err(format!("`{item}` is not a finite number")),
+                Err(_) => Err(format!("`{item}` is not a number")),
+            }
+        })
+        .collect::<Result<Vec<_>, _>>()
+        .map(NumberList)
+}

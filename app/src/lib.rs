@@ -1,0 +1,16 @@
+//! The `hvs` command-line program: argument definitions and one module per subcommand.
+//!
+//! [`run`] executes a parsed command line, writing its output to any `Write`, so tests can run
+//! commands in-process.
+
+use std::io::Write;
+
+pub mod cli;
+pub mod inspect;
+
+/// Runs one parsed command line.
+pub fn run(cli: &cli::Cli, out: &mut dyn Write) -> anyhow::Result<()> {
+    match &cli.command {
+        cli::Command::Inspect(args) => inspect::run(args, out),
+    }
+}

@@ -1,0 +1,36 @@
+//! hvs-control: whole-body hybrid visual servoing of a mobile manipulator (Li & Xiong 2020).
+//!
+//! Everything here runs on the real robot: no physics, no GPU.
+//!
+//! - [`kinematics`]: serial chains from URDF (Eq. 15), the differential base (Eqs. 10-12),
+//!   the mobile manipulator and its 6x8 global Jacobian (Eqs. 1-16).
+//! - [`pinv`]: robust pseudo-inverse (Eqs. 17-18).
+//! - [`velocity_twist`]: the camera-to-gripper twist transform H (Eqs. 19-23).
+//! - [`interaction`], [`ibvs`]: image points and IBVS (Eqs. 28-31).
+//! - [`pbvs`]: pose error, L_p, L_w and PBVS (Eqs. 24-27).
+//! - [`law`]: the hybrid law and the joint-space command (Eqs. 32-36).
+//! - [`so3`]: θu and the paper's Eq. (53).
+//! - [`frames`]: the frame chain of Eqs. (50)-(54).
+//! - [`kalman`]: the gripper-pose Kalman filter (Eqs. 41-49).
+//! - [`saturation`], [`gain`]: direction-keeping velocity limits and ViSP's adaptive gain.
+//!
+//! Conventions: SI units, radians; URDF/REP-103 frames; OpenCV camera frame; transforms named
+//! `a_from_b`; twists `(v, ω)`; commands `(θ̇1..θ̇6, ω, v)`. See `docs/conventions.md`.
+
+pub use error::{Error, Result};
+
+pub mod camera;
+pub mod frames;
+pub mod gain;
+pub mod ibvs;
+pub mod interaction;
+pub mod kalman;
+pub mod kinematics;
+pub mod law;
+pub mod pbvs;
+pub mod pinv;
+pub mod saturation;
+pub mod so3;
+pub mod velocity_twist;
+
+mod error;
