@@ -1,0 +1,143 @@
+//! The `hvs` binary as a user runs it: outputs, exit codes and error messages.
+#![allow(missing_docs, clippy::unwrap_used)]
+
+use std::process::{Command, Output};
+
+fn hvs(args: &[&str]) -> Output {
+    Command::new(env!("CARGO_BIN_EXE_hvs"))
+        .args(args)
+        .output()
+        .unwrap()
+}
+
+fn stderr(o: &Output) -> String {
+    String::from_utf8_lossy(&o.stderr).into_owned()
+}
+
+/// An error is a message and a non-zero exit, never a panic.
+fn assert_clean_error(o: &Output, needle: &str) {
+    let err = stderr(o);
+    assert!(!o.status.success(), "expected failure, got success: {err}");
+    assert!(!err.contains("panicked"), "panicked: {err}");
+    assert!(err.contains(needle), "expected `{needle}` in: {err}");
+}
+
+const Q: &str = "0.3,-1.2,1.5,-0.6,1.4,-0.2";
+
+#[test]
+fn inspect_json_has_the_documented_keys_and_shapes() {
+    let o = hvs(&["inspect", "--q", Q, "--base", "1,-3,0.5", "--json"]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let v: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    for (key, rows, cols) in [
+        ("flange_in_arm_base", 4, 4),
+        ("arm_jacobian", 6, 6),
+        ("gripper_in_world", 4, 4),
+        ("global_jacobian", 6, 8),
+        ("camera_in_world", 4, 4),
+    ] {
+        let m = v[key].as_array().unwrap_or_else(|| panic!("{key} missing"));
+        assert_eq!(m.len(), rows, "{key}");
+        assert!(
+            m.iter().all(|r| r.as_array().unwrap().len() == cols),
+            "{key}"
+        );
+    }
+    let sv: Vec<f64> = v["singular_values"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|x| x.as_f64().unwrap())
+        .collect();
+    assert_eq!(sv.len(), 6);
+    assert!(
+        sv.windows(2).all(|w| w[0] >= w[1]),
+        "not descending: {sv:?}"
+    );
+    // The base pose enters the gripper pose: the ω column's last row is 1 (Eq. 16).
+    assert_eq!(v["global_jacobian"][5][6].as_f64(), Some(1.0));
+}
+
+#[test]
+fn inspect_readable_summary_and_negative_numbers() {
+    let o = hvs(&[
+        "inspect",
+        "--q",
+        "-0.5,-1,-1,-1,-1,-1",
+        "--base",
+        "-1,-2,-3",
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let out = String::from_utf8(o.stdout).unwrap();
+    assert!(out.contains("global Jacobian"), "{out}");
+    assert!(out.contains("singular values"), "{out}");
+    assert!(out.contains("x = -1.0000 m"), "{out}");
+}
+
+#[test]
+fn inspect_rejects_bad_input_with_clear_messages() {
+    assert_clean_error(&hvs(&["inspect", "--q", "1,2,3"]), "--q needs 6");
+    assert_clean_error(
+        &hvs(&["inspect", "--q", "1,2,x,4,5,6"]),
+        "`x` is not a number",
+    );
+    assert_clean_error(
+        &hvs(&["inspect", "--q", "1,2,nan,4,5,6"]),
+        "not a finite number",
+    );
+    assert_clean_error(
+        &hvs(&["inspect", "--q", Q, "--base", "1,2"]),
+        "--base needs 3",
+    );
+    assert_clean_error(&hvs(&["inspect"]), "--q");
+    assert_clean_error(
+        &hvs(&["inspect", "--q", Q, "--flange-link", "tool9"]),
+        "link `tool9` is not in robot",
+    );
+    assert_clean_error(
+        &hvs(&["inspect", "--q", Q, "--urdf", "/nonexistent/robot.urdf"]),
+        "cannot read URDF file /nonexistent/robot.urdf",
+    );
+    let dir = std::env::temp_dir().join(format!("hvs-cli-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let bad = dir.join("bad.urdf");
+    std::fs::write(&bad, "<robot name='x'><link name='a'></robot>").unwrap();
+    assert_clean_error(
+        &hvs(&["inspect", "--q", Q, "--urdf", bad.to_str().unwrap()]),
+        "cannot parse URDF",
+    );
+    // A valid URDF that is not a mobile manipulator: the missing link is named.
+    let arm_only = dir.join("arm.urdf");
+    std::fs::write(&arm_only, "<robot name='solo'><link name='base'/></robot>").unwrap();
+    assert_clean_error(
+        &hvs(&["inspect", "--q", Q, "--urdf", arm_only.to_str().unwrap()]),
+        "link `ur5_base_link` is not in robot `solo`",
+    );
+    std::fs::remove_dir_all(&dir).unwrap();
+}
+
+#[test]
+fn inspect_reads_a_user_urdf_with_other_link_names() {
+    let dir = std::env::temp_dir().join(format!("hvs-cli-names-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let renamed = hvs_assets::MOBILE_MANIPULATOR_URDF.replace("\"flange\"", "\"tool0\"");
+    let path = dir.join("renamed.urdf");
+    std::fs::write(&path, renamed).unwrap();
+    let p = path.to_str().unwrap();
+    let o = hvs(&[
+        "inspect",
+        "--urdf",
+        p,
+        "--q",
+        Q,
+        "--flange-link",
+        "tool0",
+        "--json",
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let default = hvs(&["inspect", "--q", Q, "--json"]);
+    let a: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    let b: serde_json::Value = serde_json::from_slice(&default.stdout).unwrap();
+    assert_eq!(a["global_jacobian"], b["global_jacobian"]);
+    std::fs::remove_dir_all(&dir).unwrap();
+}
