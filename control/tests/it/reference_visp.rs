@@ -27,17 +27,21 @@ fn points(features: &nalgebra::DMatrix<f64>, desired: bool) -> ImagePoints {
     }
 }
 
-#[test]
-fn ibvs_matches_visp_in_all_three_interaction_modes() {
-    let doc = load("visp.json");
-    let lambda = num(&doc["lambda"]);
+fn adaptive_gain(doc: &serde_json::Value) -> AdaptiveGain {
     let a = &doc["adaptive"];
-    let adaptive = AdaptiveGain::new(
+    AdaptiveGain::new(
         num(&a["gain_at_zero"]),
         num(&a["gain_at_infinity"]),
         num(&a["slope_at_zero"]),
     )
-    .unwrap();
+    .unwrap()
+}
+
+#[test]
+fn ibvs_matches_visp_in_all_three_interaction_modes() {
+    let doc = load("visp.json");
+    let lambda = num(&doc["lambda"]);
+    let adaptive = adaptive_gain(&doc);
     let k = unit_intrinsics();
     for (i, case) in doc["cases"].as_array().unwrap().iter().enumerate() {
         let f = matrix(&case["features_x_y_z_xd_yd_zd"]);
@@ -94,14 +98,8 @@ fn ibvs_matches_visp_in_all_three_interaction_modes() {
 #[test]
 fn adaptive_gain_matches_visp() {
     let doc = load("visp.json");
-    let a = &doc["adaptive"];
-    let g = AdaptiveGain::new(
-        num(&a["gain_at_zero"]),
-        num(&a["gain_at_infinity"]),
-        num(&a["slope_at_zero"]),
-    )
-    .unwrap();
-    for pair in a["values"].as_array().unwrap() {
+    let g = adaptive_gain(&doc);
+    for pair in doc["adaptive"]["values"].as_array().unwrap() {
         let (x, expected) = (num(&pair[0]), num(&pair[1]));
         assert!(
             (g.value(x) - expected).abs() < 1e-14,

@@ -61,12 +61,13 @@ def project(R, t):
     return np.stack([u, v], 1), pc[:, 2]
 
 
-def l_pixel(pix, z):
+def l_pixel(pix, z, k=K):
+    """Chaumette & Hutchinson's point interaction matrix, scaled to pixels by diag(fx, fy)."""
     rows = []
     for (u, v), zi in zip(pix, z):
-        x, y = (u - K["cx"]) / K["fx"], (v - K["cy"]) / K["fy"]
+        x, y = (u - k["cx"]) / k["fx"], (v - k["cy"]) / k["fy"]
         l = np.array([[-1 / zi, 0, x / zi, x * y, -(1 + x * x), y], [0, -1 / zi, y / zi, 1 + y * y, -x * y, -x]])
-        rows.append(np.diag([K["fx"], K["fy"]]) @ l)
+        rows.append(np.diag([k["fx"], k["fy"]]) @ l)
     return np.vstack(rows)
 
 
@@ -188,15 +189,6 @@ def lw_inv(phi):
     return np.eye(3) + (1 - math.cos(th)) / th**2 * sk + (th - math.sin(th)) / th**3 * sk @ sk
 
 
-def l_pix_z(pix, z):
-    rows = []
-    for (u, v), zi in zip(pix, z):
-        x, y = (u - Kz["cx"]) / Kz["fx"], (v - Kz["cy"]) / Kz["fy"]
-        l = np.array([[-1 / zi, 0, x / zi, x * y, -(1 + x * x), y], [0, -1 / zi, y / zi, 1 + y * y, -x * y, -x]])
-        rows.append(np.diag([Kz["fx"], Kz["fy"]]) @ l)
-    return np.vstack(rows)
-
-
 # Goal: base at (0, -1.15, pi/2) facing the marker, the arm holding the camera 0.40 m in front
 # of the marker centre, frontal and upright (solved once by least squares on Pinocchio's FK);
 # current: perturbed around it.
@@ -226,7 +218,7 @@ for k in range(6):
     H[3:, 3:] = Rc
     e_i = (s - sd).reshape(-1)
     kappa, lam = 0.1, 0.1
-    v_g = -kappa * lp_inv @ e_p - lam * H @ np.linalg.pinv(l_pix_z(s, z)) @ e_i
+    v_g = -kappa * lp_inv @ e_p - lam * H @ np.linalg.pinv(l_pixel(s, z, Kz)) @ e_i
     cmd = np.linalg.pinv(J) @ v_g
     hvs.append({
         "base": base.tolist(), "q": q_arm.tolist(), "goal_base": base_goal.tolist(), "goal_q": q_goal_arm.tolist(),
