@@ -9,3 +9,9 @@ pub const MOBILE_MANIPULATOR_URDF: &str = include_str!("mobile_manipulator.urdf"
 
 /// File name under which [`MOBILE_MANIPULATOR_URDF`] is reported in messages.
 pub const MOBILE_MANIPULATOR_URDF_NAME: &str = "<embedded>/mobile_manipulator.urdf";
+
+/// The default marker: a white 0.40 m board with four black 0.06 m squares at (±0.10, ±0.10) m.
+pub const MARKER_TOML: &str = include_str!("marker.toml");
+
+/// File name under which [`MARKER_TOML`] is reported in messages.
+pub const MARKER_TOML_NAME: &str = "<embedded>/marker.toml";

@@ -79,6 +79,20 @@ pub enum Error {
         /// Why it is invalid.
         reason: String,
     },
+    /// A marker description file is invalid.
+    #[error("marker file {source_name}: {message}")]
+    MarkerFile {
+        /// The file (or `<embedded>/...`).
+        source_name: String,
+        /// What is wrong, with line and key where known.
+        message: String,
+    },
+    /// The planar pose could not be solved.
+    #[error("planar pose failed: {reason}")]
+    PoseFailed {
+        /// Why.
+        reason: String,
+    },
     /// A computation met a value that is not finite.
     #[error("{what} is not finite")]
     NonFinite {

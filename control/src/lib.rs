@@ -13,6 +13,8 @@
 //! - [`frames`]: the frame chain of Eqs. (50)-(54).
 //! - [`kalman`]: the gripper-pose Kalman filter (Eqs. 41-49).
 //! - [`saturation`], [`gain`]: direction-keeping velocity limits and ViSP's adaptive gain.
+//! - [`vision`]: the marker, its detector (projected square centres and 16 corners) and the
+//!   planar pose (P4P) with its two-fold ambiguity.
 //!
 //! Conventions: SI units, radians; URDF/REP-103 frames; OpenCV camera frame; transforms named
 //! `a_from_b`; twists `(v, ω)`; commands `(θ̇1..θ̇6, ω, v)`. See `docs/conventions.md`.
@@ -32,5 +34,6 @@ pub mod pinv;
 pub mod saturation;
 pub mod so3;
 pub mod velocity_twist;
+pub mod vision;
 
 mod error;

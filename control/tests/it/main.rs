@@ -6,6 +6,7 @@ mod finite_differences;
 mod reference_kinematics;
 mod reference_numeric;
 mod reference_visp;
+mod vision;
 
 use nalgebra::{
     DMatrix, DVector, Isometry3, Matrix3, Matrix4, Rotation3, Translation3, UnitQuaternion,

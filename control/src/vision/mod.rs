@@ -1,0 +1,14 @@
+//! Vision: the marker, its detector, and planar pose from its four points.
+//!
+//! Runs on any 8-bit grey image, simulated or from a real camera.
+
+pub use detector::{DetectorConfig, MarkerDetection, NotFound, detect};
+pub use marker::MarkerModel;
+pub use pose::{PlanarPose, PoseSettings, solve_planar_pose};
+
+pub mod homography;
+
+mod detector;
+mod edges;
+mod marker;
+mod pose;
