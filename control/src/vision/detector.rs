@@ -2,8 +2,8 @@
 //! fraction of a pixel.
 //!
 //! 1. Threshold (Otsu; then a local-mean threshold if that finds nothing, for uneven light) and
-//!    trace the borders of dark regions (imageproc's Suzuki-Abe contours), on a 2x box-downsampled
-//!    copy when the image is large.
+//!    trace the borders of dark regions (imageproc's Suzuki-Abe contours), on box-downsampled
+//!    copies of large images (1/4, then 1/2 scale).
 //! 2. Keep convex four-sided outlines (Douglas-Peucker) that do not touch the image border.
 //! 3. Among sets of four, keep those whose 16 corners agree with one plane homography of the
 //!    marker layout (sizes, spacing, order); this rejects clutter, a missing square, a blank board.
@@ -107,6 +107,32 @@ pub enum NotFound {
     },
 }
 
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn otsu_level_matches_imageproc() {
+        let mut s = 7u64;
+        for case in 0..20 {
+            let (a, b) = (20 + case * 5, 200 - case * 3);
+            let img = GrayImage::from_fn(97, 61, |x, y| {
+                s = s
+                    .wrapping_mul(6364136223846793005)
+                    .wrapping_add(1442695040888963407);
+                let noise = ((s >> 60) as i32) - 8;
+                let base = if (x / 9 + y / 7) % 3 == 0 { a } else { b };
+                image::Luma([(base + noise).clamp(0, 255) as u8])
+            });
+            assert_eq!(
+                otsu_level(&img),
+                imageproc::contrast::otsu_level(&img),
+                "case {case}"
+            );
+        }
+    }
+}
+
 #[derive(Debug, Clone)]
 struct Quad {
     corners: [Vector2<f64>; 4],
@@ -158,11 +184,44 @@ fn downsample2(img: &GrayImage) -> GrayImage {
     GrayImage::from_raw(w, h, out).expect("buffer has w*h bytes")
 }
 
+/// Otsu's threshold: the level that maximizes the between-class variance of the histogram.
+/// (imageproc's `otsu_level` gives the same level but builds its histogram pixel by pixel
+/// through a generic accessor, at about 0.5 ms for 640x360; this loop takes a tenth of that.)
+fn otsu_level(img: &GrayImage) -> u8 {
+    let mut hist = [0u64; 256];
+    for &p in img.as_raw() {
+        hist[p as usize] += 1;
+    }
+    let total: u64 = hist.iter().sum();
+    let sum_all: f64 = hist
+        .iter()
+        .enumerate()
+        .map(|(i, &n)| i as f64 * n as f64)
+        .sum();
+    let (mut weight_below, mut sum_below) = (0u64, 0.0);
+    let (mut best, mut best_level) = (-1.0, 0u8);
+    for (level, &n) in hist.iter().enumerate() {
+        weight_below += n;
+        sum_below += level as f64 * n as f64;
+        let weight_above = total - weight_below;
+        if weight_below == 0 || weight_above == 0 {
+            continue;
+        }
+        let mean_below = sum_below / weight_below as f64;
+        let mean_above = (sum_all - sum_below) / weight_above as f64;
+        let between = weight_below as f64 * weight_above as f64 * (mean_below - mean_above).powi(2);
+        if between > best {
+            (best, best_level) = (between, level as u8);
+        }
+    }
+    best_level
+}
+
 /// Dark = 255 (the contour tracer's foreground).
 fn binarize_otsu(img: &GrayImage) -> GrayImage {
     // Pixels at or below Otsu's level are dark. The level can be 0 on flat-shaded renders with
     // few grey levels, and the split is still right (black squares are exactly 0).
-    let level = imageproc::contrast::otsu_level(img);
+    let level = otsu_level(img);
     let mut out = img.clone();
     out.iter_mut()
         .for_each(|p| *p = if *p <= level { 255 } else { 0 });
@@ -366,40 +425,58 @@ pub fn detect(
     if hi - lo < 16 {
         return Err(NotFound::NoContrast { range: hi - lo });
     }
-    let (coarse, scale) = if width.min(height) >= 480 {
-        (downsample2(img), 2.0)
+    // Candidates are searched on box-downsampled copies, coarsest first (cheap, and enough for
+    // squares above about 24 px); refinement always runs on the full image.
+    let half = if width.min(height) >= 240 {
+        Some(downsample2(img))
     } else {
-        (img.clone(), 1.0)
+        None
     };
+    let quarter = match &half {
+        Some(h) if width.min(height) >= 960 || (width.min(height) >= 480 && width >= 1280) => {
+            Some(downsample2(h))
+        }
+        _ => None,
+    };
+    let mut pyramid: Vec<(&GrayImage, f64)> = Vec::with_capacity(3);
+    if let Some(q) = &quarter {
+        pyramid.push((q, 4.0));
+    }
+    match &half {
+        Some(h) => pyramid.push((h, 2.0)),
+        None => pyramid.push((img, 1.0)),
+    }
     let mut failure = NotFound::NoSquares;
     for binarize in [binarize_otsu as fn(&GrayImage) -> GrayImage, binarize_local] {
-        let (quads, at_border) = candidates(&binarize(&coarse), scale, config.min_square_area_px);
-        let mut quads = quads;
-        quads.sort_by(|a, b| b.area.total_cmp(&a.area));
-        quads.truncate(config.max_candidates);
-        let attempt = if quads.len() < 4 {
-            if quads.is_empty() && at_border == 0 {
-                Err(NotFound::NoSquares)
+        for &(coarse, scale) in &pyramid {
+            let (mut quads, at_border) =
+                candidates(&binarize(coarse), scale, config.min_square_area_px);
+            quads.sort_by(|a, b| b.area.total_cmp(&a.area));
+            quads.truncate(config.max_candidates);
+            let attempt = if quads.len() < 4 {
+                if quads.is_empty() && at_border == 0 {
+                    Err(NotFound::NoSquares)
+                } else {
+                    Err(NotFound::TooFewSquares {
+                        found: quads.len(),
+                        at_border,
+                    })
+                }
             } else {
-                Err(NotFound::TooFewSquares {
-                    found: quads.len(),
-                    at_border,
-                })
-            }
-        } else {
-            match find_layout(marker, &quads) {
-                None => Err(NotFound::NoConsistentLayout {
-                    candidates: quads.len(),
-                }),
-                Some(idx) => refine(img, marker, config, idx.map(|i| &quads[i])),
-            }
-        };
-        match attempt {
-            Ok(found) => return Ok(found),
-            // Keep the most informative failure: the one that got furthest.
-            Err(e) => {
-                if rank(&e) >= rank(&failure) {
-                    failure = e;
+                match find_layout(marker, &quads) {
+                    None => Err(NotFound::NoConsistentLayout {
+                        candidates: quads.len(),
+                    }),
+                    Some(idx) => refine(img, marker, config, idx.map(|i| &quads[i])),
+                }
+            };
+            match attempt {
+                Ok(found) => return Ok(found),
+                // Keep the most informative failure: the one that got furthest, at the finest scale.
+                Err(e) => {
+                    if rank(&e) >= rank(&failure) {
+                        failure = e;
+                    }
                 }
             }
         }

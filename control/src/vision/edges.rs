@@ -17,10 +17,12 @@ pub(crate) fn sample(img: &GrayImage, p: &Vector2<f64>) -> Option<f64> {
     }
     let (x0, y0) = (p.x.floor(), p.y.floor());
     let (fx, fy) = (p.x - x0, p.y - y0);
-    let (x0, y0) = (x0 as u32, y0 as u32);
-    let x1 = (x0 + 1).min(img.width() - 1);
-    let y1 = (y0 + 1).min(img.height() - 1);
-    let at = |x: u32, y: u32| f64::from(img.get_pixel(x, y).0[0]);
+    let (x0, y0) = (x0 as usize, y0 as usize);
+    let (w, h) = (img.width() as usize, img.height() as usize);
+    let x1 = (x0 + 1).min(w - 1);
+    let y1 = (y0 + 1).min(h - 1);
+    let raw = img.as_raw();
+    let at = |x: usize, y: usize| f64::from(raw[y * w + x]);
     let top = at(x0, y0) * (1.0 - fx) + at(x1, y0) * fx;
     let bottom = at(x0, y1) * (1.0 - fx) + at(x1, y1) * fx;
     Some(top * (1.0 - fy) + bottom * fy)
@@ -67,7 +69,7 @@ fn intersect(a: &Line, b: &Line) -> Option<Vector2<f64>> {
 /// Edge points along the side from `a` to `b` of a dark square centred at `centre`.
 ///
 /// Each point comes from an intensity profile across the side, from inside (dark) to outside
-/// (light), sampled every 1/4 px over ±`reach`. The edge's offset is the area under the
+/// (light), sampled every `step` px over ±`reach`. The edge's offset is the area under the
 /// normalized darkness `(light − I)/(light − dark)` minus `reach`: exact for a step edge under
 /// any symmetric blur, and for box-integrated pixels (a pixel sum is the exact integral), where
 /// a 50 % crossing by linear interpolation is biased by up to 0.1 px depending on the edge's
@@ -79,6 +81,7 @@ fn edge_points(
     b: &Vector2<f64>,
     centre: &Vector2<f64>,
     reach: f64,
+    step: f64,
 ) -> Vec<Vector2<f64>> {
     let along = b - a;
     let len = along.norm();
@@ -87,8 +90,8 @@ fn edge_points(
     if normal.dot(&((a + b) * 0.5 - centre)) < 0.0 {
         normal = -normal;
     }
-    let samples = ((len * 0.6) as usize).clamp(5, 64);
-    let steps = (reach * 8.0).ceil() as usize; // 1/4 px spacing over [-reach, reach]
+    let samples = ((len * 0.6) as usize).clamp(5, 32);
+    let steps = (2.0 * reach / step).ceil() as usize;
     let step = 2.0 * reach / steps as f64;
     let ends = (steps / 8).max(2); // the outermost reach/4 on each side
     let mut profiles: Vec<(f64, Vector2<f64>, Vec<f64>)> = Vec::with_capacity(samples);
@@ -168,14 +171,22 @@ pub(crate) fn refine_square(
         if shortest < 3.0 {
             return None;
         }
-        let reach = if it == 0 {
-            (0.3 * shortest).clamp(2.0, 8.0)
+        // A coarse first pass (the outline's corners are within a pixel or two), then a fine one.
+        let (reach, step) = if it == 0 {
+            ((0.3 * shortest).clamp(2.0, 6.0), 0.5)
         } else {
-            (0.25 * shortest).clamp(2.0, 5.0)
+            ((0.25 * shortest).clamp(2.0, 5.0), 0.25)
         };
         let mut lines = [None; 4];
         for (k, line) in lines.iter_mut().enumerate() {
-            let pts = edge_points(img, &corners[k], &corners[(k + 1) % 4], &centre, reach);
+            let pts = edge_points(
+                img,
+                &corners[k],
+                &corners[(k + 1) % 4],
+                &centre,
+                reach,
+                step,
+            );
             let first = fit_line(&pts)?;
             // One pass of outlier rejection (specks, a neighbouring edge), then refit.
             let normal = Vector2::new(-first.dir.y, first.dir.x);

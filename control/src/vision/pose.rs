@@ -138,7 +138,7 @@ fn refine(
         let candidate = apply_step(&pose, &step);
         match residuals_and_jacobian(&candidate, object, image, k) {
             Some((c, j, r)) if c < cost => {
-                let converged = cost - c <= 1e-14 * cost.max(1e-30) || step.norm() < 1e-12;
+                let converged = cost - c <= 1e-10 * cost.max(1e-30) || step.norm() < 1e-10;
                 (pose, cost, jtj, jtr) = (candidate, c, j, r);
                 mu = (mu / 3.0).max(1e-12);
                 if converged {
