@@ -18,6 +18,24 @@ pub struct Cli {
 pub enum Command {
     /// Print forward kinematics and Jacobians of a mobile manipulator at one configuration.
     Inspect(InspectArgs),
+    /// Find the marker in an image and estimate its pose in the camera frame.
+    Detect(DetectArgs),
+}
+
+/// `hvs detect`.
+#[derive(Debug, Args)]
+pub struct DetectArgs {
+    /// The image (PNG, JPEG, PNM or BMP; colour is converted to grey).
+    pub image: PathBuf,
+    /// Camera intrinsics in pixels: FX,FY,CX,CY.
+    #[arg(long, value_name = "FX,FY,CX,CY", default_value = "700,700,640,360", allow_hyphen_values = true, value_parser = parse_list)]
+    pub intrinsics: NumberList,
+    /// Marker description (TOML: board_size, square_side, centres); default: the paper's board.
+    #[arg(long, value_name = "FILE.toml")]
+    pub marker: Option<PathBuf>,
+    /// Print one JSON object instead of a readable summary.
+    #[arg(long)]
+    pub json: bool,
 }
 
 /// `hvs inspect`.

@@ -6,11 +6,13 @@
 use std::io::Write;
 
 pub mod cli;
+pub mod detect;
 pub mod inspect;
 
 /// Runs one parsed command line.
 pub fn run(cli: &cli::Cli, out: &mut dyn Write) -> anyhow::Result<()> {
     match &cli.command {
         cli::Command::Inspect(args) => inspect::run(args, out),
+        cli::Command::Detect(args) => detect::run(args, out),
     }
 }

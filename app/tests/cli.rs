@@ -141,3 +141,83 @@ fn inspect_reads_a_user_urdf_with_other_link_names() {
     assert_eq!(a["global_jacobian"], b["global_jacobian"]);
     std::fs::remove_dir_all(&dir).unwrap();
 }
+
+fn image_path(name: &str) -> String {
+    format!(
+        "{}/../control/tests/vision/images/{name}.png",
+        env!("CARGO_MANIFEST_DIR")
+    )
+}
+
+#[test]
+fn detect_json_reports_points_corners_and_pose() {
+    let o = hvs(&["detect", &image_path("clean_1.0m_yaw30"), "--json"]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let v: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    assert_eq!(v["found"], true);
+    assert_eq!(v["points"].as_array().unwrap().len(), 4);
+    assert_eq!(v["corners"].as_array().unwrap().len(), 16);
+    let m = v["camera_from_marker"].as_array().unwrap();
+    assert_eq!(m.len(), 4);
+    // The generator put the camera 1.0 m from the board centre.
+    let t: Vec<f64> = (0..3).map(|r| m[r][3].as_f64().unwrap()).collect();
+    let d = (t[0] * t[0] + t[1] * t[1] + t[2] * t[2]).sqrt();
+    assert!((d - 1.0).abs() < 1e-3, "distance {d}");
+    assert!(v["reprojection_rms_px"].as_f64().unwrap() < 0.1);
+    assert!(v["ambiguity_ratio"].as_f64().unwrap() > 1.0);
+}
+
+#[test]
+fn detect_without_a_marker_is_a_success_with_a_reason() {
+    let o = hvs(&["detect", &image_path("neg_blank_board"), "--json"]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let v: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    assert_eq!(v["found"], false);
+    assert!(
+        v["reason"].as_str().unwrap().contains("no dark squares"),
+        "{v}"
+    );
+    let o = hvs(&["detect", &image_path("neg_square_cut_by_border")]);
+    assert!(o.status.success());
+    assert!(String::from_utf8_lossy(&o.stdout).contains("cut by the image border"));
+}
+
+#[test]
+fn detect_rejects_bad_input_with_clear_messages() {
+    assert_clean_error(
+        &hvs(&["detect", "/nonexistent.png"]),
+        "cannot open image /nonexistent.png",
+    );
+    let dir = std::env::temp_dir().join(format!("hvs-detect-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let junk = dir.join("junk.png");
+    std::fs::write(&junk, b"\x89PNG\r\n\x1a\nnot really").unwrap();
+    assert_clean_error(
+        &hvs(&["detect", junk.to_str().unwrap()]),
+        "cannot decode image",
+    );
+    let img = image_path("clean_1.0m_yaw30");
+    assert_clean_error(
+        &hvs(&["detect", &img, "--intrinsics", "700,700,640"]),
+        "--intrinsics needs 4",
+    );
+    assert_clean_error(
+        &hvs(&["detect", &img, "--intrinsics", "-700,700,640,360"]),
+        "fx, fy > 0",
+    );
+    let marker = dir.join("marker.toml");
+    std::fs::write(
+        &marker,
+        "board_size = [0.4, 0.4]\nsquare_side = 0.06\ncentres = [[0, 0]]\n",
+    )
+    .unwrap();
+    assert_clean_error(
+        &hvs(&["detect", &img, "--marker", marker.to_str().unwrap()]),
+        "marker.toml",
+    );
+    assert_clean_error(
+        &hvs(&["detect", &img, "--marker", "/nonexistent.toml"]),
+        "cannot read marker file",
+    );
+    std::fs::remove_dir_all(&dir).unwrap();
+}

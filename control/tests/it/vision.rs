@@ -338,3 +338,52 @@ fn planar_pose_rejects_bad_input() {
     let nan = [Vector2::new(f64::NAN, 1.0); 4];
     assert!(solve_planar_pose(&m.centres, &nan, &k, None, &PoseSettings::default()).is_err());
 }
+
+mod properties {
+    use super::*;
+    use proptest::prelude::*;
+
+    fn scene() -> impl Strategy<Value = GrayImage> {
+        (
+            16u32..160,
+            16u32..120,
+            proptest::collection::vec((0u32..160, 0u32..120, 1u32..60, 1u32..60, 0u8..=255), 0..12),
+            0u8..=255,
+            any::<u64>(),
+        )
+            .prop_map(|(w, h, rects, bg, seed)| {
+                let mut s = seed;
+                GrayImage::from_fn(w, h, |x, y| {
+                    s = s
+                        .wrapping_mul(6364136223846793005)
+                        .wrapping_add(1442695040888963407);
+                    let mut v = bg;
+                    for &(rx, ry, rw, rh, c) in &rects {
+                        if (rx..rx + rw).contains(&x) && (ry..ry + rh).contains(&y) {
+                            v = c;
+                        }
+                    }
+                    image::Luma([v.saturating_add((s >> 61) as u8)])
+                })
+            })
+    }
+
+    proptest! {
+        #![proptest_config(ProptestConfig::with_cases(300))]
+        #[test]
+        fn detector_never_panics(img in scene()) {
+            let _ = detect(&img, &MarkerModel::default(), &DetectorConfig::default());
+        }
+
+        #[test]
+        fn planar_pose_is_finite_or_an_error(
+            raw in proptest::collection::vec(prop_oneof![-2000.0..3000.0f64, Just(0.0), Just(1e300), Just(-1e-300), Just(f64::NAN)], 8)
+        ) {
+            let px: Vec<Vector2<f64>> = raw.chunks(2).map(|c| Vector2::new(c[0], c[1])).collect();
+            if let Ok(p) = solve_planar_pose(&MarkerModel::default().centres, &px, &Intrinsics::default(), None, &PoseSettings::default()) {
+                prop_assert!(p.camera_from_marker.translation.vector.iter().all(|x| x.is_finite()));
+                prop_assert!(p.reprojection_rms_px.is_finite());
+            }
+        }
+    }
+}
