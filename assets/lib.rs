@@ -15,3 +15,9 @@ pub const MARKER_TOML: &str = include_str!("marker.toml");
 
 /// File name under which [`MARKER_TOML`] is reported in messages.
 pub const MARKER_TOML_NAME: &str = "<embedded>/marker.toml";
+
+/// The default scenario: the paper's experiment.
+pub const PAPER_SCENARIO_TOML: &str = include_str!("paper.toml");
+
+/// File name under which [`PAPER_SCENARIO_TOML`] is reported in messages.
+pub const PAPER_SCENARIO_TOML_NAME: &str = "<embedded>/paper.toml";

@@ -211,12 +211,12 @@
   </joint>
   <link name="gripper_base_link">
     <inertial>
-      <origin xyz="0 0 0.055" rpy="0 0 0"/>
+      <origin xyz="0 0 0.05" rpy="0 0 0"/>
       <mass value="0.9"/>
-      <inertia ixx="0.0011775" ixy="0" ixz="0" iyy="0.00144938" iyz="0" izz="0.000811875"/>
+      <inertia ixx="0.00102" ixy="0" ixz="0" iyy="0.00129188" iyz="0" izz="0.000811875"/>
     </inertial>
-    <visual><origin xyz="0 0 0.055" rpy="0 0 0"/><geometry><box size="0.085 0.06 0.11"/></geometry><material name="dark"/></visual>
-    <collision><origin xyz="0 0 0.055" rpy="0 0 0"/><geometry><box size="0.085 0.06 0.11"/></geometry></collision>
+    <visual><origin xyz="0 0 0.05" rpy="0 0 0"/><geometry><box size="0.085 0.06 0.1"/></geometry><material name="dark"/></visual>
+    <collision><origin xyz="0 0 0.05" rpy="0 0 0"/><geometry><box size="0.085 0.06 0.1"/></geometry></collision>
   </link>
   <joint name="gripper_mount_joint" type="fixed">
     <parent link="flange"/>
@@ -227,15 +227,15 @@
     <inertial>
       <origin xyz="0.006 0 0" rpy="0 0 0"/>
       <mass value="0.05"/>
-      <inertia ixx="1.70167e-05" ixy="0" ixz="0" iyy="1.56e-05" iyz="0" izz="2.61667e-06"/>
+      <inertia ixx="2.24333e-05" ixy="0" ixz="0" iyy="2.10167e-05" iyz="0" izz="2.61667e-06"/>
     </inertial>
-    <visual><origin xyz="0.006 0 0" rpy="0 0 0"/><geometry><box size="0.012 0.022 0.06"/></geometry><material name="dark"/></visual>
-    <collision><origin xyz="0.006 0 0" rpy="0 0 0"/><geometry><box size="0.012 0.022 0.06"/></geometry></collision>
+    <visual><origin xyz="0.006 0 0" rpy="0 0 0"/><geometry><box size="0.012 0.022 0.07"/></geometry><material name="dark"/></visual>
+    <collision><origin xyz="0.006 0 0" rpy="0 0 0"/><geometry><box size="0.012 0.022 0.07"/></geometry></collision>
   </link>
   <joint name="left_finger_joint" type="prismatic">
     <parent link="gripper_base_link"/>
     <child link="left_finger_link"/>
-    <origin xyz="0.0425 0 0.14" rpy="0 0 0"/>
+    <origin xyz="0.0425 0 0.145" rpy="0 0 0"/>
     <axis xyz="-1.0 0 0"/>
     <limit lower="0" upper="0.0425" effort="100.0" velocity="0.1"/>
   </joint>
@@ -243,15 +243,15 @@
     <inertial>
       <origin xyz="-0.006 0 0" rpy="0 0 0"/>
       <mass value="0.05"/>
-      <inertia ixx="1.70167e-05" ixy="0" ixz="0" iyy="1.56e-05" iyz="0" izz="2.61667e-06"/>
+      <inertia ixx="2.24333e-05" ixy="0" ixz="0" iyy="2.10167e-05" iyz="0" izz="2.61667e-06"/>
     </inertial>
-    <visual><origin xyz="-0.006 0 0" rpy="0 0 0"/><geometry><box size="0.012 0.022 0.06"/></geometry><material name="dark"/></visual>
-    <collision><origin xyz="-0.006 0 0" rpy="0 0 0"/><geometry><box size="0.012 0.022 0.06"/></geometry></collision>
+    <visual><origin xyz="-0.006 0 0" rpy="0 0 0"/><geometry><box size="0.012 0.022 0.07"/></geometry><material name="dark"/></visual>
+    <collision><origin xyz="-0.006 0 0" rpy="0 0 0"/><geometry><box size="0.012 0.022 0.07"/></geometry></collision>
   </link>
   <joint name="right_finger_joint" type="prismatic">
     <parent link="gripper_base_link"/>
     <child link="right_finger_link"/>
-    <origin xyz="-0.0425 0 0.14" rpy="0 0 0"/>
+    <origin xyz="-0.0425 0 0.145" rpy="0 0 0"/>
     <axis xyz="1.0 0 0"/>
     <limit lower="0" upper="0.0425" effort="100.0" velocity="0.1"/>
   </joint>
@@ -260,7 +260,7 @@
   <joint name="gripper_tcp_joint" type="fixed">
     <parent link="gripper_base_link"/>
     <child link="gripper_tcp"/>
-    <origin xyz="0 0 0.14" rpy="0 0 0"/>
+    <origin xyz="0 0 0.145" rpy="0 0 0"/>
   </joint>
   <link name="camera_link">
     <inertial>

@@ -13,6 +13,7 @@
 //! - [`frames`]: the frame chain of Eqs. (50)-(54).
 //! - [`kalman`]: the gripper-pose Kalman filter (Eqs. 41-49).
 //! - [`saturation`], [`gain`]: direction-keeping velocity limits and ViSP's adaptive gain.
+//! - [`robot`]: the robot and camera traits the servo loop drives, a test double, a limiter.
 //! - [`vision`]: the marker, its detector (projected square centres and 16 corners) and the
 //!   planar pose (P4P) with its two-fold ambiguity.
 //!
@@ -31,6 +32,7 @@ pub mod kinematics;
 pub mod law;
 pub mod pbvs;
 pub mod pinv;
+pub mod robot;
 pub mod saturation;
 pub mod so3;
 pub mod velocity_twist;

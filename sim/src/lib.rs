@@ -1,4 +1,21 @@
 //! hvs-sim: the simulated robot behind hvs-control's robot and camera traits.
 //!
-//! Not built yet: the Rapier world and the wgpu renderer come with their own issues. This crate
-//! exists so that the dependency direction (control <- sim <- app) is fixed from the start.
+//! - [`Scenario`]: where everything is (TOML; the paper's set-up is the default).
+//! - [`SimWorld`]: Rapier physics of the differential base, the UR5, the gripper and the scene,
+//!   with wheel odometry, joint encoders and ground truth kept apart; it implements
+//!   [`hvs_control::robot::Robot`].
+//!
+//! Rapier uses glam (f32) inside; conversions to hvs-control's nalgebra happen in `convert` only.
+
+pub use error::{Error, Result};
+pub use scenario::Scenario;
+pub use world::SimWorld;
+
+pub mod scenario;
+
+mod convert;
+mod error;
+mod merge;
+mod noise;
+mod robot;
+mod world;

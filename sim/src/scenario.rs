@@ -1,0 +1,464 @@
+//! Scenario files: where the robot, marker, table and bottle are, the camera, the physics rate
+//! and the sensor noise. The paper's set-up (`assets/paper.toml`) is the default.
+
+use std::path::Path;
+
+use hvs_control::camera::Intrinsics;
+use hvs_control::kinematics::{ArmJoints, BasePose};
+use nalgebra::{Isometry3, Matrix3, Rotation3, Translation3, UnitQuaternion, Vector3};
+use serde::Deserialize;
+
+use crate::error::{Error, Result};
+
+/// A whole scenario. Every section and key is optional; missing ones take the paper's values.
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct Scenario {
+    /// A name for reports.
+    pub name: String,
+    /// The robot's start.
+    pub robot: RobotSetup,
+    /// The eye-in-hand camera.
+    pub camera: CameraSetup,
+    /// The physics.
+    pub physics: PhysicsSetup,
+    /// Sensor noise.
+    pub noise: NoiseSetup,
+    /// The marker board.
+    pub marker: MarkerSetup,
+    /// The table in front of the marker.
+    pub table: TableSetup,
+    /// The bottle to grasp.
+    pub bottle: BottleSetup,
+}
+
+/// `[robot]`.
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct RobotSetup {
+    /// Base pose `[x, y, alpha]` (m, m, rad).
+    pub base: [f64; 3],
+    /// Arm joint positions (rad), shoulder first.
+    pub joints: [f64; 6],
+}
+
+/// `[camera]`.
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct CameraSetup {
+    /// `[fx, fy, cx, cy]` in pixels.
+    pub intrinsics: [f64; 4],
+    /// `[width, height]` in pixels.
+    pub size: [u32; 2],
+    /// Frame rate (Hz).
+    pub rate_hz: f64,
+}
+
+/// `[physics]`.
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct PhysicsSetup {
+    /// Physics steps per second (default: 1000).
+    pub rate_hz: f64,
+    /// Gravity (m/s²), along −z.
+    pub gravity: f64,
+    /// Rapier's internal PGS iterations (the cheap accuracy knob).
+    pub pgs_iterations: usize,
+    /// Largest change of the commanded base speed (m/s²).
+    pub base_acceleration: f64,
+    /// Largest change of the commanded base turn rate (rad/s²).
+    pub base_angular_acceleration: f64,
+}
+
+/// `[noise]`.
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct NoiseSetup {
+    /// Seed of the noise generator.
+    pub seed: u64,
+    /// Standard deviation of joint encoder readings (rad).
+    pub encoder_std_rad: f64,
+    /// Relative standard deviation of each wheel-speed reading used by odometry.
+    pub wheel_speed_std: f64,
+}
+
+/// `[marker]`.
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct MarkerSetup {
+    /// Board centre in the world (m).
+    pub centre: [f64; 3],
+    /// Direction of the board's normal (towards the viewer) about the world z axis (rad).
+    pub yaw: f64,
+}
+
+/// `[table]`.
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct TableSetup {
+    /// Centre of the table top in the world, `[x, y]` (m).
+    pub centre: [f64; 2],
+    /// `[x size, y size, height]` (m).
+    pub size: [f64; 3],
+}
+
+/// `[bottle]`.
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct BottleSetup {
+    /// Where it stands on the table, `[x, y]` (m).
+    pub position: [f64; 2],
+    /// Radius (m).
+    pub radius: f64,
+    /// Height (m).
+    pub height: f64,
+    /// Mass (kg).
+    pub mass: f64,
+}
+
+/// The line (1-based) of `key` inside `[table]` of a TOML text, for messages.
+fn line_of(text: &str, table: &str, key: &str) -> Option<usize> {
+    let mut current = String::new();
+    for (i, line) in text.lines().enumerate() {
+        let t = line.trim();
+        if let Some(name) = t.strip_prefix('[').and_then(|r| r.strip_suffix(']')) {
+            current = name.trim().to_owned();
+        } else if current == table
+            && t.split('=').next().is_some_and(|k| k.trim() == key)
+            && t.contains('=')
+        {
+            return Some(i + 1);
+        }
+    }
+    None
+}
+
+// The paper's set-up, also written out in `assets/paper.toml` (a test keeps the two equal).
+impl Default for Scenario {
+    fn default() -> Self {
+        Self {
+            name: "paper".into(),
+            robot: RobotSetup::default(),
+            camera: CameraSetup::default(),
+            physics: PhysicsSetup::default(),
+            noise: NoiseSetup::default(),
+            marker: MarkerSetup::default(),
+            table: TableSetup::default(),
+            bottle: BottleSetup::default(),
+        }
+    }
+}
+
+impl Default for RobotSetup {
+    fn default() -> Self {
+        Self {
+            base: [1.5, -2.6, 2.0944],
+            joints: [
+                2.830604604917159,
+                -1.6592477445740672,
+                1.9377812522377094,
+                -0.27853350766364227,
+                1.2598082781222626,
+                -std::f64::consts::PI,
+            ],
+        }
+    }
+}
+
+impl Default for CameraSetup {
+    fn default() -> Self {
+        Self {
+            intrinsics: [700.0, 700.0, 640.0, 360.0],
+            size: [1280, 720],
+            rate_hz: 10.0,
+        }
+    }
+}
+
+impl Default for PhysicsSetup {
+    fn default() -> Self {
+        Self {
+            rate_hz: 1000.0,
+            gravity: 9.81,
+            pgs_iterations: 4,
+            base_acceleration: 1.5,
+            base_angular_acceleration: 3.0,
+        }
+    }
+}
+
+impl Default for NoiseSetup {
+    fn default() -> Self {
+        Self {
+            seed: 1,
+            encoder_std_rad: 0.0,
+            wheel_speed_std: 0.0,
+        }
+    }
+}
+
+impl Default for MarkerSetup {
+    fn default() -> Self {
+        Self {
+            centre: [0.0, 0.0, 0.8],
+            yaw: -std::f64::consts::FRAC_PI_2,
+        }
+    }
+}
+
+impl Default for TableSetup {
+    fn default() -> Self {
+        Self {
+            centre: [0.0, -0.35],
+            size: [0.8, 0.5, 0.61],
+        }
+    }
+}
+
+impl Default for BottleSetup {
+    fn default() -> Self {
+        Self {
+            position: [0.0, -0.30],
+            radius: 0.0325,
+            height: 0.2,
+            mass: 0.5,
+        }
+    }
+}
+
+impl Scenario {
+    /// Reads a scenario; keys missing from `text` take the paper's values. Errors name the file,
+    /// the line and the key.
+    pub fn from_toml(text: &str, source_name: &str) -> Result<Self> {
+        let scenario: Scenario = toml::from_str(text).map_err(|e| Error::Scenario {
+            source_name: source_name.to_owned(),
+            message: e.to_string().trim_end().to_owned(),
+        })?;
+        scenario.validate(text, source_name)?;
+        Ok(scenario)
+    }
+
+    /// Reads a scenario file.
+    pub fn from_file(path: &Path) -> Result<Self> {
+        let text = std::fs::read_to_string(path).map_err(|e| Error::Scenario {
+            source_name: path.display().to_string(),
+            message: format!("cannot read: {e}"),
+        })?;
+        Self::from_toml(&text, &path.display().to_string())
+    }
+
+    fn validate(&self, text: &str, source_name: &str) -> Result<()> {
+        let fail = |table: &str, key: &str, why: String| {
+            let at = line_of(text, table, key)
+                .map(|l| format!("line {l}, "))
+                .unwrap_or_default();
+            Err(Error::Scenario {
+                source_name: source_name.to_owned(),
+                message: format!("{at}key `{table}.{key}`: {why}"),
+            })
+        };
+        let positive = |x: f64| x.is_finite() && x > 0.0;
+        let finite = |xs: &[f64]| xs.iter().all(|x| x.is_finite());
+        if !finite(&self.robot.base) {
+            return fail("robot", "base", "must be finite".into());
+        }
+        if !finite(&self.robot.joints) {
+            return fail("robot", "joints", "must be finite".into());
+        }
+        let [fx, fy, cx, cy] = self.camera.intrinsics;
+        if Intrinsics::new(fx, fy, cx, cy, self.camera.size[0], self.camera.size[1]).is_err() {
+            return fail(
+                "camera",
+                "intrinsics",
+                format!(
+                    "need fx, fy > 0 and finite cx, cy, got {:?}",
+                    self.camera.intrinsics
+                ),
+            );
+        }
+        if self.camera.size.contains(&0) {
+            return fail(
+                "camera",
+                "size",
+                format!("must be positive, got {:?}", self.camera.size),
+            );
+        }
+        if !positive(self.camera.rate_hz) {
+            return fail(
+                "camera",
+                "rate_hz",
+                format!("must be > 0, got {}", self.camera.rate_hz),
+            );
+        }
+        if !positive(self.physics.rate_hz) {
+            return fail(
+                "physics",
+                "rate_hz",
+                format!("must be > 0, got {}", self.physics.rate_hz),
+            );
+        }
+        if self.physics.rate_hz < self.camera.rate_hz {
+            return fail(
+                "physics",
+                "rate_hz",
+                "must be at least the camera rate".into(),
+            );
+        }
+        if !(self.physics.gravity.is_finite() && self.physics.gravity >= 0.0) {
+            return fail(
+                "physics",
+                "gravity",
+                format!("must be >= 0, got {}", self.physics.gravity),
+            );
+        }
+        if self.physics.pgs_iterations == 0 {
+            return fail("physics", "pgs_iterations", "must be at least 1".into());
+        }
+        for (key, v) in [
+            ("base_acceleration", self.physics.base_acceleration),
+            (
+                "base_angular_acceleration",
+                self.physics.base_angular_acceleration,
+            ),
+        ] {
+            if !positive(v) {
+                return fail("physics", key, format!("must be > 0, got {v}"));
+            }
+        }
+        for (key, v) in [
+            ("encoder_std_rad", self.noise.encoder_std_rad),
+            ("wheel_speed_std", self.noise.wheel_speed_std),
+        ] {
+            if !(v.is_finite() && v >= 0.0) {
+                return fail("noise", key, format!("must be >= 0, got {v}"));
+            }
+        }
+        if !finite(&self.marker.centre) || self.marker.centre[2] <= 0.0 {
+            return fail(
+                "marker",
+                "centre",
+                "must be finite, above the ground".into(),
+            );
+        }
+        if !self.marker.yaw.is_finite() {
+            return fail("marker", "yaw", "must be finite".into());
+        }
+        if !finite(&self.table.centre) {
+            return fail("table", "centre", "must be finite".into());
+        }
+        if !self.table.size.iter().all(|&x| positive(x)) {
+            return fail(
+                "table",
+                "size",
+                format!("sizes must be > 0, got {:?}", self.table.size),
+            );
+        }
+        if !finite(&self.bottle.position) {
+            return fail("bottle", "position", "must be finite".into());
+        }
+        for (key, v) in [
+            ("radius", self.bottle.radius),
+            ("height", self.bottle.height),
+            ("mass", self.bottle.mass),
+        ] {
+            if !positive(v) {
+                return fail("bottle", key, format!("must be > 0, got {v}"));
+            }
+        }
+        Ok(())
+    }
+
+    /// The base's start pose.
+    pub fn base(&self) -> BasePose {
+        let [x, y, a] = self.robot.base;
+        BasePose::new(x, y, a)
+    }
+
+    /// The arm's start configuration.
+    pub fn joints(&self) -> ArmJoints {
+        ArmJoints::from(self.robot.joints)
+    }
+
+    /// The camera intrinsics.
+    pub fn intrinsics(&self) -> Intrinsics {
+        let [fx, fy, cx, cy] = self.camera.intrinsics;
+        Intrinsics::new(fx, fy, cx, cy, self.camera.size[0], self.camera.size[1])
+            .expect("validated")
+    }
+
+    /// `world_from_marker`: marker x along the board to the viewer's right, y up, z the normal.
+    pub fn world_from_marker(&self) -> Isometry3<f64> {
+        let z = Vector3::new(self.marker.yaw.cos(), self.marker.yaw.sin(), 0.0);
+        let y = Vector3::z();
+        let x = y.cross(&z);
+        let r = Rotation3::from_matrix_unchecked(Matrix3::from_columns(&[x, y, z]));
+        let [cx, cy, cz] = self.marker.centre;
+        Isometry3::from_parts(
+            Translation3::new(cx, cy, cz),
+            UnitQuaternion::from_rotation_matrix(&r),
+        )
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn embedded_file_is_the_default() {
+        let s = Scenario::from_toml(
+            hvs_assets::PAPER_SCENARIO_TOML,
+            hvs_assets::PAPER_SCENARIO_TOML_NAME,
+        )
+        .expect("valid");
+        assert_eq!(s, Scenario::default());
+    }
+
+    #[test]
+    fn default_is_the_paper_and_partial_files_fill_in() {
+        let s = Scenario::default();
+        assert_eq!(s.physics.rate_hz, 1000.0);
+        let m = s.world_from_marker();
+        // The board faces −y: its normal (marker z) is world −y, its x is world x.
+        assert!((m.rotation * Vector3::z() - Vector3::new(0.0, -1.0, 0.0)).norm() < 1e-12);
+        assert!((m.rotation * Vector3::x() - Vector3::x()).norm() < 1e-12);
+        let partial =
+            Scenario::from_toml("[robot]\nbase = [0.5, -2.0, 1.0]\n", "mine.toml").expect("valid");
+        assert_eq!(partial.robot.base, [0.5, -2.0, 1.0]);
+        assert_eq!(partial.robot.joints, s.robot.joints);
+        assert_eq!(partial.bottle, s.bottle);
+    }
+
+    #[test]
+    fn errors_name_file_line_and_key() {
+        let e = Scenario::from_toml("[physics]\nrate_hz = 0.0\n", "mine.toml")
+            .expect_err("zero rate")
+            .to_string();
+        assert!(
+            e.contains("mine.toml") && e.contains("line 2") && e.contains("physics.rate_hz"),
+            "{e}"
+        );
+        let e = Scenario::from_toml(
+            "name = \"x\"\n[table]\nsize = [0.8, -0.5, 0.6]\n",
+            "mine.toml",
+        )
+        .expect_err("negative")
+        .to_string();
+        assert!(e.contains("line 3") && e.contains("table.size"), "{e}");
+        let e = Scenario::from_toml("[bottle]\ncolour = 3\n", "mine.toml")
+            .expect_err("unknown key")
+            .to_string();
+        assert!(
+            e.contains("mine.toml") && e.contains("colour") && e.contains("line 2"),
+            "{e}"
+        );
+        let e = Scenario::from_toml("[camera]\nrate_hz = \"fast\"\n", "mine.toml")
+            .expect_err("type")
+            .to_string();
+        assert!(e.contains("mine.toml") && e.contains("rate_hz"), "{e}");
+        let e = Scenario::from_toml("[camera\n", "mine.toml")
+            .expect_err("syntax")
+            .to_string();
+        assert!(e.contains("mine.toml") && e.contains("line 1"), "{e}");
+    }
+}
