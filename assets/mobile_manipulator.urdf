@@ -274,7 +274,7 @@
   <joint name="camera_mount_joint" type="fixed">
     <parent link="flange"/>
     <child link="camera_link"/>
-    <origin xyz="0 -0.09 0.045" rpy="0 0 0"/>
+    <origin xyz="0 -0.15 0.045" rpy="0 0 0"/>
   </joint>
   <link name="camera_optical_frame">
   </link>

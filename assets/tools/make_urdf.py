@@ -179,9 +179,9 @@ def main():
     parts.append(joint("gripper_tcp_joint", "fixed", "gripper_base_link", "gripper_tcp", origin((0, 0, 0.145))))
 
     # --- Camera (ZED-mini-like) above the gripper; optical frame is OpenCV (x right, y down,
-    # z forward) with axes parallel to the flange's, 0.09 m towards flange -y ("up" in the image).
+    # z forward) with axes parallel to the flange, 0.15 m towards flange -y ("up" in the image).
     parts.append(link("camera_link", 0.06, [("box", (0.12, 0.03, 0.03), (0, 0, 0))], "dark"))
-    parts.append(joint("camera_mount_joint", "fixed", "flange", "camera_link", origin((0, -0.09, 0.045))))
+    parts.append(joint("camera_mount_joint", "fixed", "flange", "camera_link", origin((0, -0.15, 0.045))))
     parts.append(link("camera_optical_frame", None, [], "grey", collision=[]))
     parts.append(joint("camera_optical_joint", "fixed", "camera_link", "camera_optical_frame", origin((0, 0, 0.016))))
     parts.append("</robot>")

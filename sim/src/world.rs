@@ -31,7 +31,7 @@ use crate::scenario::Scenario;
 const MOTOR_FACTOR: f32 = 1.0e6;
 /// Finger closing speed (m/s) and squeeze force (N) of each finger.
 const FINGER_SPEED: f32 = 0.05;
-const FINGER_FORCE: f32 = 40.0;
+const FINGER_FORCE: f32 = 15.0;
 const ARM_JOINTS: [&str; ARM_DOF] = [
     "shoulder_pan_joint",
     "shoulder_lift_joint",

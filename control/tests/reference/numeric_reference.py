@@ -192,7 +192,7 @@ def lw_inv(phi):
 # Goal: base at (0, -1.15, pi/2) facing the marker, the arm holding the camera 0.40 m in front
 # of the marker centre, frontal and upright (solved once by least squares on Pinocchio's FK);
 # current: perturbed around it.
-q_goal_arm = np.array([2.830604604917159, -1.6592477445740672, 1.9377812522377094, -0.27853350766364227,
+q_goal_arm = np.array([2.8306046049171596, -1.6043495407103026, 2.050543734148815, -0.4461941934385125,
                        1.2598082781222626, -math.pi])
 hvs = []
 for k in range(6):

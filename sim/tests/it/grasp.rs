@@ -32,6 +32,7 @@ fn scripted_grasp_lifts_the_bottle() {
     world.command_gripper(true).unwrap();
     world.step_for(1.5);
     let opening = world.gripper_state().unwrap().opening_m;
+
     eprintln!(
         "gripper opening after closing: {opening:.4} m (bottle diameter {:.4})",
         2.0 * scenario.bottle.radius
