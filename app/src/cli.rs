@@ -20,6 +20,22 @@ pub enum Command {
     Inspect(InspectArgs),
     /// Find the marker in an image and estimate its pose in the camera frame.
     Detect(DetectArgs),
+    /// Render the camera's view of a scenario's initial state, with the expected marker points.
+    Snapshot(SnapshotArgs),
+}
+
+/// `hvs snapshot`.
+#[derive(Debug, Args)]
+pub struct SnapshotArgs {
+    /// Scenario file (TOML); default: the embedded paper scenario.
+    pub scenario: Option<PathBuf>,
+    /// The PNG to write; FILE.json beside it gets the intrinsics, the ground-truth
+    /// camera_from_marker and the exact projections of the square centres and corners.
+    #[arg(long, value_name = "FILE.png")]
+    pub out: PathBuf,
+    /// Overwrite FILE.png and FILE.json if they exist.
+    #[arg(long)]
+    pub force: bool,
 }
 
 /// `hvs detect`.

@@ -7,12 +7,15 @@ use std::io::Write;
 
 pub mod cli;
 pub mod detect;
+pub mod frames;
 pub mod inspect;
+pub mod snapshot;
 
 /// Runs one parsed command line.
 pub fn run(cli: &cli::Cli, out: &mut dyn Write) -> anyhow::Result<()> {
     match &cli.command {
         cli::Command::Inspect(args) => inspect::run(args, out),
         cli::Command::Detect(args) => detect::run(args, out),
+        cli::Command::Snapshot(args) => snapshot::run(args, out),
     }
 }

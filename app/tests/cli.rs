@@ -221,3 +221,50 @@ fn detect_rejects_bad_input_with_clear_messages() {
     );
     std::fs::remove_dir_all(&dir).unwrap();
 }
+
+/// `hvs snapshot` renders the embedded scenario; `hvs detect` finds the marker in that image
+/// where the sidecar's exact projections say it is; a second snapshot does not overwrite.
+#[test]
+fn snapshot_then_detect_agree_and_nothing_is_overwritten() {
+    let dir = std::env::temp_dir().join(format!("hvs-snapshot-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    std::fs::create_dir_all(&dir).unwrap();
+    let png = dir.join("view.png");
+    let p = png.to_str().unwrap();
+    let o = hvs(&["snapshot", "--out", p]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let sidecar: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(dir.join("view.json")).unwrap()).unwrap();
+    assert_eq!(sidecar["camera_from_marker"].as_array().unwrap().len(), 4);
+    let o = hvs(&["detect", p, "--json"]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let found: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    assert_eq!(found["found"], true, "{found}");
+    for (a, b) in found["points"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .zip(sidecar["points"].as_array().unwrap())
+    {
+        let d = ((a[0].as_f64().unwrap() - b[0].as_f64().unwrap()).powi(2)
+            + (a[1].as_f64().unwrap() - b[1].as_f64().unwrap()).powi(2))
+        .sqrt();
+        assert!(d < 0.25, "detected centre {d} px from the exact projection");
+    }
+    let before = std::fs::read(&png).unwrap();
+    assert_clean_error(&hvs(&["snapshot", "--out", p]), "exists; pass --force");
+    assert_eq!(std::fs::read(&png).unwrap(), before);
+    assert!(hvs(&["snapshot", "--out", p, "--force"]).status.success());
+    let bad = dir.join("bad.toml");
+    std::fs::write(&bad, "[physics]\nrate_hz = -5\n").unwrap();
+    assert_clean_error(
+        &hvs(&[
+            "snapshot",
+            bad.to_str().unwrap(),
+            "--out",
+            dir.join("x.png").to_str().unwrap(),
+        ]),
+        "physics.rate_hz",
+    );
+    std::fs::remove_dir_all(&dir).unwrap();
+}

@@ -4,6 +4,7 @@
 //! - [`SimWorld`]: Rapier physics of the differential base, the UR5, the gripper and the scene,
 //!   with wheel odometry, joint encoders and ground truth kept apart; it implements
 //!   [`hvs_control::robot::Robot`].
+//! - [`render`]: the wgpu headless renderer of the eye-in-hand camera's view.
 //!
 //! Rapier uses glam (f32) inside; conversions to hvs-control's nalgebra happen in `convert` only.
 
@@ -11,6 +12,7 @@ pub use error::{Error, Result};
 pub use scenario::Scenario;
 pub use world::SimWorld;
 
+pub mod render;
 pub mod scenario;
 
 mod convert;

@@ -51,8 +51,17 @@ pub(crate) struct JointRef {
     pub(crate) max_speed: f64,
 }
 
+/// Handles of the fixed scene bodies.
+#[derive(Debug, Clone, Copy)]
+pub(crate) struct SceneBodies {
+    pub(crate) ground: RigidBodyHandle,
+    pub(crate) board: RigidBodyHandle,
+    pub(crate) table: RigidBodyHandle,
+}
+
 /// The simulated world and robot.
 pub struct SimWorld {
+    pub(crate) scene_bodies: SceneBodies,
     pub(crate) physics: PhysicsWorld,
     pub(crate) scenario: Scenario,
     pub(crate) model: MobileManipulator,
@@ -301,6 +310,11 @@ impl SimWorld {
         );
 
         let mut world = Self {
+            scene_bodies: SceneBodies {
+                ground,
+                board,
+                table,
+            },
             physics,
             scenario: scenario.clone(),
             model,

@@ -5,3 +5,4 @@
 mod base;
 mod grasp;
 mod physics;
+mod render;

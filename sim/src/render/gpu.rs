@@ -1,0 +1,518 @@
+//! The headless wgpu renderer: an off-screen colour and depth target, one pipeline, and
+//! readback with the padded row layout wgpu requires.
+
+use std::sync::{Arc, Mutex};
+
+use bytemuck::{Pod, Zeroable};
+use hvs_control::camera::Intrinsics;
+use image::RgbImage;
+use nalgebra::{Isometry3, Matrix4};
+
+/// The scene shader (`shaders/scene.wgsl`).
+pub const SCENE_WGSL: &str = include_str!("../../../shaders/scene.wgsl");
+
+/// Near and far clipping distances (m).
+const NEAR: f64 = 0.01;
+const FAR: f64 = 60.0;
+
+/// What can go wrong rendering.
+#[derive(Debug, thiserror::Error)]
+#[non_exhaustive]
+pub enum RenderError {
+    /// No GPU or software adapter.
+    #[error(
+        "no graphics adapter found ({0}). On Debian, Mesa's CPU drivers provide one: `libegl1 libegl-mesa0 libgl1-mesa-dri` (OpenGL through EGL) or `mesa-vulkan-drivers` (Vulkan). WGPU_BACKEND (vulkan, gl) picks a backend."
+    )]
+    NoAdapter(String),
+    /// The adapter refused a device.
+    #[error("cannot open a graphics device on {adapter}: {message}")]
+    Device {
+        /// The adapter.
+        adapter: String,
+        /// Why.
+        message: String,
+    },
+    /// The intrinsics do not match the render target.
+    #[error("intrinsics are for {got_w}x{got_h} but the renderer draws {w}x{h}")]
+    SizeMismatch {
+        /// Renderer width.
+        w: u32,
+        /// Renderer height.
+        h: u32,
+        /// Intrinsics width.
+        got_w: u32,
+        /// Intrinsics height.
+        got_h: u32,
+    },
+    /// A GPU operation failed.
+    #[error("graphics error: {0}")]
+    Gpu(String),
+}
+
+/// One vertex: world position, normal, colour and kind (0 lit solid, 1 marker board).
+/// `#[repr(C)]` following WGSL vertex rules (40 bytes).
+#[repr(C)]
+#[derive(Debug, Clone, Copy, PartialEq, Pod, Zeroable)]
+pub struct Vertex {
+    /// World position (m).
+    pub position: [f32; 3],
+    /// Face normal (unit).
+    pub normal: [f32; 3],
+    /// Linear RGB in [0, 1].
+    pub color: [f32; 3],
+    /// 0: a lit solid; 1: the marker board with its analytic squares.
+    pub kind: u32,
+}
+
+/// The uniform block, following WGSL uniform layout rules (672 bytes).
+#[repr(C)]
+#[derive(Debug, Clone, Copy, Pod, Zeroable)]
+struct FrameUniform {
+    view_proj: [f32; 16],
+    light_dir: [f32; 4],
+    edges_a: [[f32; 4]; 16],
+    edges_b: [[f32; 4]; 16],
+    boxes: [[f32; 4]; 4],
+    params: [f32; 4],
+}
+
+/// The shader's edge constants and bounding boxes of the four squares (see `scene.wgsl`).
+fn marker_edges(corners: &[[f64; 2]; 16], uniform: &mut FrameUniform) {
+    for s in 0..4 {
+        let c: [nalgebra::Vector2<f64>; 4] = std::array::from_fn(|k| {
+            nalgebra::Vector2::new(corners[4 * s + k][0], corners[4 * s + k][1])
+        });
+        let cross = |a: nalgebra::Vector2<f64>, b: nalgebra::Vector2<f64>| a.x * b.y - a.y * b.x;
+        let orientation =
+            (cross(c[1] - c[0], c[2] - c[0]) + cross(c[2] - c[0], c[3] - c[0])).signum();
+        for k in 0..4 {
+            let (a, b) = (c[k], c[(k + 1) % 4]);
+            let e = b - a;
+            let n = nalgebra::Vector2::new(-e.y, e.x).normalize() * orientation;
+            let (p, q) = (n.x.abs().max(n.y.abs()), n.x.abs().min(n.y.abs()));
+            let inv_2pq = if q > 1e-12 { 1.0 / (2.0 * p * q) } else { 0.0 };
+            uniform.edges_a[4 * s + k] = [
+                n.x as f32,
+                n.y as f32,
+                n.dot(&a) as f32,
+                (0.5 * (p + q)) as f32,
+            ];
+            uniform.edges_b[4 * s + k] = [
+                (0.5 * (p - q)) as f32,
+                (1.0 / p) as f32,
+                inv_2pq as f32,
+                0.0,
+            ];
+        }
+        let (lo, hi) = c
+            .iter()
+            .fold((c[0], c[0]), |(lo, hi), p| (lo.inf(p), hi.sup(p)));
+        uniform.boxes[s] = [
+            (lo.x - 1.0) as f32,
+            (lo.y - 1.0) as f32,
+            (hi.x + 1.0) as f32,
+            (hi.y + 1.0) as f32,
+        ];
+    }
+}
+
+/// Everything one frame needs.
+#[derive(Debug, Clone)]
+pub struct FrameInputs<'a> {
+    /// Triangles in world coordinates (three vertices each).
+    pub vertices: &'a [Vertex],
+    /// Camera pose (OpenCV optical frame) in the world.
+    pub world_from_camera: Isometry3<f64>,
+    /// Intrinsics; their size must be the renderer's.
+    pub intrinsics: Intrinsics,
+    /// The 16 square corners in pixels (squares in marker order, corners top-left, top-right,
+    /// bottom-right, bottom-left), or `None` when the marker is not in front of the camera.
+    pub marker_corners_px: Option<[[f64; 2]; 16]>,
+    /// Grey levels of the board and of its squares.
+    pub marker_levels: [f32; 2],
+}
+
+/// The OpenCV pinhole projection as a wgpu clip-space matrix: with clip = P·X (X in the camera
+/// frame), NDC x = (2u + 1)/W − 1 and y = 1 − (2v + 1)/H for u = fx·X/Z + cx, v = fy·Y/Z + cy,
+/// so pixel (0, 0) is the centre of the top-left pixel; depth maps [NEAR, FAR] to [0, 1].
+pub fn projection(k: &Intrinsics) -> Matrix4<f64> {
+    let (w, h) = (f64::from(k.width), f64::from(k.height));
+    let (a, b) = (FAR / (FAR - NEAR), -FAR * NEAR / (FAR - NEAR));
+    Matrix4::new(
+        2.0 * k.fx / w,
+        0.0,
+        (2.0 * k.cx + 1.0) / w - 1.0,
+        0.0, //
+        0.0,
+        -2.0 * k.fy / h,
+        1.0 - (2.0 * k.cy + 1.0) / h,
+        0.0, //
+        0.0,
+        0.0,
+        a,
+        b, //
+        0.0,
+        0.0,
+        1.0,
+        0.0,
+    )
+}
+
+/// A headless renderer of fixed size.
+pub struct Renderer {
+    device: wgpu::Device,
+    queue: wgpu::Queue,
+    pipeline: wgpu::RenderPipeline,
+    bind_group: wgpu::BindGroup,
+    uniform: wgpu::Buffer,
+    color: wgpu::Texture,
+    depth_view: wgpu::TextureView,
+    readback: wgpu::Buffer,
+    vertices: wgpu::Buffer,
+    vertex_capacity: u64,
+    width: u32,
+    height: u32,
+    padded_row: u32,
+    adapter: String,
+    errors: Arc<Mutex<Vec<String>>>,
+}
+
+impl std::fmt::Debug for Renderer {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("Renderer")
+            .field("adapter", &self.adapter)
+            .field("size", &(self.width, self.height))
+            .finish()
+    }
+}
+
+impl Renderer {
+    /// A renderer of `width` x `height` pixels on the first adapter (honouring `WGPU_BACKEND`).
+    pub fn new(width: u32, height: u32) -> Result<Self, RenderError> {
+        if width == 0 || height == 0 {
+            return Err(RenderError::Gpu(format!(
+                "image size {width}x{height} must be positive"
+            )));
+        }
+        let instance =
+            wgpu::Instance::new(wgpu::InstanceDescriptor::new_without_display_handle_from_env());
+        let adapter = pollster::block_on(instance.request_adapter(&wgpu::RequestAdapterOptions {
+            power_preference: wgpu::PowerPreference::LowPower,
+            force_fallback_adapter: false,
+            compatible_surface: None,
+            apply_limit_buckets: false,
+        }))
+        .map_err(|e| RenderError::NoAdapter(e.to_string()))?;
+        let info = adapter.get_info();
+        let adapter_name = format!("{} ({:?})", info.name, info.backend);
+        let (device, queue) = pollster::block_on(adapter.request_device(&wgpu::DeviceDescriptor {
+            label: Some("hvs renderer"),
+            required_features: wgpu::Features::empty(),
+            required_limits: wgpu::Limits::downlevel_defaults().using_resolution(adapter.limits()),
+            ..Default::default()
+        }))
+        .map_err(|e| RenderError::Device {
+            adapter: adapter_name.clone(),
+            message: e.to_string(),
+        })?;
+        // The default handler panics; keep the message and report it from `render`.
+        let errors = Arc::new(Mutex::new(Vec::new()));
+        let sink = Arc::clone(&errors);
+        device.on_uncaptured_error(Arc::new(move |e: wgpu::Error| {
+            if let Ok(mut v) = sink.lock() {
+                v.push(e.to_string());
+            }
+        }));
+
+        let shader = device.create_shader_module(wgpu::ShaderModuleDescriptor {
+            label: Some("scene.wgsl"),
+            source: wgpu::ShaderSource::Wgsl(SCENE_WGSL.into()),
+        });
+        let uniform = device.create_buffer(&wgpu::BufferDescriptor {
+            label: Some("frame uniform"),
+            size: size_of::<FrameUniform>() as u64,
+            usage: wgpu::BufferUsages::UNIFORM | wgpu::BufferUsages::COPY_DST,
+            mapped_at_creation: false,
+        });
+        let layout = device.create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor {
+            label: Some("frame"),
+            entries: &[wgpu::BindGroupLayoutEntry {
+                binding: 0,
+                visibility: wgpu::ShaderStages::VERTEX_FRAGMENT,
+                ty: wgpu::BindingType::Buffer {
+                    ty: wgpu::BufferBindingType::Uniform,
+                    has_dynamic_offset: false,
+                    min_binding_size: None,
+                },
+                count: None,
+            }],
+        });
+        let bind_group = device.create_bind_group(&wgpu::BindGroupDescriptor {
+            label: Some("frame"),
+            layout: &layout,
+            entries: &[wgpu::BindGroupEntry {
+                binding: 0,
+                resource: uniform.as_entire_binding(),
+            }],
+        });
+        let pipeline_layout = device.create_pipeline_layout(&wgpu::PipelineLayoutDescriptor {
+            label: Some("scene"),
+            bind_group_layouts: &[Some(&layout)],
+            immediate_size: 0,
+        });
+        let attributes =
+            wgpu::vertex_attr_array![0 => Float32x3, 1 => Float32x3, 2 => Float32x3, 3 => Uint32];
+        let vertex_layout = wgpu::VertexBufferLayout {
+            array_stride: size_of::<Vertex>() as u64,
+            step_mode: wgpu::VertexStepMode::Vertex,
+            attributes: &attributes,
+        };
+        let pipeline = device.create_render_pipeline(&wgpu::RenderPipelineDescriptor {
+            label: Some("scene"),
+            layout: Some(&pipeline_layout),
+            vertex: wgpu::VertexState {
+                module: &shader,
+                entry_point: Some("vs_main"),
+                compilation_options: Default::default(),
+                buffers: &[Some(vertex_layout)],
+            },
+            // Parry's meshes wind counter-clockwise seen from outside; the OpenCV-to-NDC projection
+            // flips y (a reflection), so outside faces arrive clockwise.
+            primitive: wgpu::PrimitiveState {
+                front_face: wgpu::FrontFace::Cw,
+                cull_mode: Some(wgpu::Face::Back),
+                ..Default::default()
+            },
+            depth_stencil: Some(wgpu::DepthStencilState {
+                format: wgpu::TextureFormat::Depth32Float,
+                depth_write_enabled: Some(true),
+                depth_compare: Some(wgpu::CompareFunction::Less),
+                stencil: Default::default(),
+                bias: Default::default(),
+            }),
+            multisample: Default::default(),
+            fragment: Some(wgpu::FragmentState {
+                module: &shader,
+                entry_point: Some("fs_main"),
+                compilation_options: Default::default(),
+                targets: &[Some(wgpu::ColorTargetState {
+                    format: wgpu::TextureFormat::Rgba8Unorm,
+                    blend: None,
+                    write_mask: wgpu::ColorWrites::ALL,
+                })],
+            }),
+            multiview_mask: None,
+            cache: None,
+        });
+        let extent = wgpu::Extent3d {
+            width,
+            height,
+            depth_or_array_layers: 1,
+        };
+        let target = |format, usage, label| {
+            device.create_texture(&wgpu::TextureDescriptor {
+                label: Some(label),
+                size: extent,
+                mip_level_count: 1,
+                sample_count: 1,
+                dimension: wgpu::TextureDimension::D2,
+                format,
+                usage,
+                view_formats: &[],
+            })
+        };
+        let color = target(
+            wgpu::TextureFormat::Rgba8Unorm,
+            wgpu::TextureUsages::RENDER_ATTACHMENT | wgpu::TextureUsages::COPY_SRC,
+            "colour",
+        );
+        let depth = target(
+            wgpu::TextureFormat::Depth32Float,
+            wgpu::TextureUsages::RENDER_ATTACHMENT,
+            "depth",
+        );
+        let depth_view = depth.create_view(&Default::default());
+        // Rows of the readback buffer are padded to COPY_BYTES_PER_ROW_ALIGNMENT (256 B).
+        let align = wgpu::COPY_BYTES_PER_ROW_ALIGNMENT;
+        let padded_row = (4 * width).div_ceil(align) * align;
+        let readback = device.create_buffer(&wgpu::BufferDescriptor {
+            label: Some("readback"),
+            size: u64::from(padded_row) * u64::from(height),
+            usage: wgpu::BufferUsages::MAP_READ | wgpu::BufferUsages::COPY_DST,
+            mapped_at_creation: false,
+        });
+        let vertex_capacity = 4096;
+        let vertices = device.create_buffer(&wgpu::BufferDescriptor {
+            label: Some("vertices"),
+            size: vertex_capacity * size_of::<Vertex>() as u64,
+            usage: wgpu::BufferUsages::VERTEX | wgpu::BufferUsages::COPY_DST,
+            mapped_at_creation: false,
+        });
+        Ok(Self {
+            device,
+            queue,
+            pipeline,
+            bind_group,
+            uniform,
+            color,
+            depth_view,
+            readback,
+            vertices,
+            vertex_capacity,
+            width,
+            height,
+            padded_row,
+            adapter: adapter_name,
+            errors,
+        })
+    }
+
+    /// The adapter's name and backend, e.g. "llvmpipe (LLVM 15.0.6, 256 bits) (Gl)".
+    pub fn adapter(&self) -> &str {
+        &self.adapter
+    }
+
+    /// The image size.
+    pub fn size(&self) -> (u32, u32) {
+        (self.width, self.height)
+    }
+
+    /// Draws one frame and reads it back as RGB8.
+    pub fn render(&mut self, frame: &FrameInputs<'_>) -> Result<RgbImage, RenderError> {
+        let k = &frame.intrinsics;
+        if (k.width, k.height) != (self.width, self.height) {
+            return Err(RenderError::SizeMismatch {
+                w: self.width,
+                h: self.height,
+                got_w: k.width,
+                got_h: k.height,
+            });
+        }
+        let view_proj = projection(k) * frame.world_from_camera.inverse().to_homogeneous();
+        let mut uniform = FrameUniform {
+            view_proj: std::array::from_fn(|i| view_proj.as_slice()[i] as f32),
+            light_dir: {
+                let l = nalgebra::Vector3::new(0.3, -0.7, 0.65).normalize();
+                [l.x as f32, l.y as f32, l.z as f32, 0.0]
+            },
+            edges_a: [[0.0; 4]; 16],
+            edges_b: [[0.0; 4]; 16],
+            boxes: [[0.0; 4]; 4],
+            params: [0.0, frame.marker_levels[0], frame.marker_levels[1], 0.0],
+        };
+        if let Some(c) = &frame.marker_corners_px {
+            marker_edges(c, &mut uniform);
+            uniform.params[0] = 4.0;
+        }
+        self.queue
+            .write_buffer(&self.uniform, 0, bytemuck::bytes_of(&uniform));
+        let needed = frame.vertices.len() as u64;
+        if needed > self.vertex_capacity {
+            self.vertex_capacity = needed.next_power_of_two();
+            self.vertices = self.device.create_buffer(&wgpu::BufferDescriptor {
+                label: Some("vertices"),
+                size: self.vertex_capacity * size_of::<Vertex>() as u64,
+                usage: wgpu::BufferUsages::VERTEX | wgpu::BufferUsages::COPY_DST,
+                mapped_at_creation: false,
+            });
+        }
+        if needed > 0 {
+            self.queue
+                .write_buffer(&self.vertices, 0, bytemuck::cast_slice(frame.vertices));
+        }
+        let color_view = self.color.create_view(&Default::default());
+        let mut encoder = self.device.create_command_encoder(&Default::default());
+        {
+            let mut pass = encoder.begin_render_pass(&wgpu::RenderPassDescriptor {
+                label: Some("scene"),
+                color_attachments: &[Some(wgpu::RenderPassColorAttachment {
+                    view: &color_view,
+                    depth_slice: None,
+                    resolve_target: None,
+                    ops: wgpu::Operations {
+                        // A pale sky-grey background.
+                        load: wgpu::LoadOp::Clear(wgpu::Color {
+                            r: 0.78,
+                            g: 0.8,
+                            b: 0.83,
+                            a: 1.0,
+                        }),
+                        store: wgpu::StoreOp::Store,
+                    },
+                })],
+                depth_stencil_attachment: Some(wgpu::RenderPassDepthStencilAttachment {
+                    view: &self.depth_view,
+                    depth_ops: Some(wgpu::Operations {
+                        load: wgpu::LoadOp::Clear(1.0),
+                        store: wgpu::StoreOp::Discard,
+                    }),
+                    stencil_ops: None,
+                }),
+                timestamp_writes: None,
+                occlusion_query_set: None,
+                multiview_mask: None,
+            });
+            pass.set_pipeline(&self.pipeline);
+            pass.set_bind_group(0, &self.bind_group, &[]);
+            pass.set_vertex_buffer(0, self.vertices.slice(..));
+            pass.draw(0..frame.vertices.len() as u32, 0..1);
+        }
+        encoder.copy_texture_to_buffer(
+            wgpu::TexelCopyTextureInfo {
+                texture: &self.color,
+                mip_level: 0,
+                origin: wgpu::Origin3d::ZERO,
+                aspect: wgpu::TextureAspect::All,
+            },
+            wgpu::TexelCopyBufferInfo {
+                buffer: &self.readback,
+                layout: wgpu::TexelCopyBufferLayout {
+                    offset: 0,
+                    bytes_per_row: Some(self.padded_row),
+                    rows_per_image: Some(self.height),
+                },
+            },
+            wgpu::Extent3d {
+                width: self.width,
+                height: self.height,
+                depth_or_array_layers: 1,
+            },
+        );
+        let submission = self.queue.submit([encoder.finish()]);
+        let slice = self.readback.slice(..);
+        let (tx, rx) = std::sync::mpsc::channel();
+        slice.map_async(wgpu::MapMode::Read, move |r| {
+            let _ = tx.send(r);
+        });
+        self.device
+            .poll(wgpu::PollType::Wait {
+                submission_index: Some(submission),
+                timeout: None,
+            })
+            .map_err(|e| RenderError::Gpu(e.to_string()))?;
+        rx.recv()
+            .map_err(|e| RenderError::Gpu(e.to_string()))?
+            .map_err(|e| RenderError::Gpu(e.to_string()))?;
+        let mut image = RgbImage::new(self.width, self.height);
+        {
+            let data = slice
+                .get_mapped_range()
+                .map_err(|e| RenderError::Gpu(e.to_string()))?;
+            let (w, pad) = (self.width as usize, self.padded_row as usize);
+            for (y, row) in image.as_mut().chunks_exact_mut(3 * w).enumerate() {
+                let src = &data[y * pad..y * pad + 4 * w];
+                for (dst, px) in row.chunks_exact_mut(3).zip(src.chunks_exact(4)) {
+                    dst.copy_from_slice(&px[..3]);
+                }
+            }
+        }
+        self.readback.unmap();
+        if let Ok(mut errors) = self.errors.lock()
+            && let Some(e) = errors.pop()
+        {
+            errors.clear();
+            return Err(RenderError::Gpu(e));
+        }
+        Ok(image)
+    }
+}

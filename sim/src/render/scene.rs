@@ -1,0 +1,204 @@
+//! What the camera sees, from the physics: every collider of every body drawn as its own
+//! shape (parry's triangle meshes), so the picture and the collisions are one geometry.
+
+use hvs_control::camera::Intrinsics;
+use hvs_control::vision::MarkerModel;
+use nalgebra::{Isometry3, Point3};
+use rapier3d::prelude::*;
+
+use super::gpu::Vertex;
+use crate::world::SimWorld;
+
+/// One collider as flat-shaded triangles in its own frame.
+#[derive(Debug, Clone)]
+struct Part {
+    collider: ColliderHandle,
+    /// (position, normal) per vertex, three per triangle, collider frame.
+    local: Vec<([f32; 3], [f32; 3])>,
+    color: [f32; 3],
+    kind: u32,
+}
+
+/// The scene's triangles, built once from a world's colliders; [`SceneGeometry::vertices`]
+/// places them at the colliders' current poses.
+#[derive(Debug, Clone)]
+pub struct SceneGeometry {
+    parts: Vec<Part>,
+    marker: MarkerModel,
+}
+
+fn mesh_of(shape: &dyn Shape) -> Option<(Vec<Vector>, Vec<[u32; 3]>)> {
+    if let Some(c) = shape.as_cuboid() {
+        return Some(c.to_trimesh());
+    }
+    if let Some(b) = shape.as_ball() {
+        return Some(b.to_trimesh(24, 12));
+    }
+    if let Some(c) = shape.as_cylinder() {
+        return Some(c.to_trimesh(40));
+    }
+    None
+}
+
+impl SceneGeometry {
+    /// Triangles for every cuboid, ball and cylinder collider of `world`.
+    pub fn new(world: &SimWorld) -> Self {
+        let colors = world.body_colors();
+        let mut parts = Vec::new();
+        for (handle, collider) in world.physics.colliders.iter() {
+            let Some(body) = collider.parent() else {
+                continue;
+            };
+            let Some((vertices, triangles)) = mesh_of(collider.shape()) else {
+                continue;
+            };
+            let (color, kind) = colors.get(&body).copied().unwrap_or(([0.6, 0.6, 0.6], 0));
+            // The loader places URDF shapes with a pose relative to their body: keep it.
+            let local_pose = collider
+                .position_wrt_parent()
+                .copied()
+                .unwrap_or(Pose::IDENTITY);
+            let mut local = Vec::with_capacity(3 * triangles.len());
+            for [a, b, c] in triangles {
+                let (pa, pb, pc) = (
+                    vertices[a as usize],
+                    vertices[b as usize],
+                    vertices[c as usize],
+                );
+                let n = (pb - pa).cross(pc - pa).normalize_or_zero();
+                for p in [pa, pb, pc] {
+                    let q = local_pose * p;
+                    let m = local_pose.rotation * n;
+                    local.push(([q.x, q.y, q.z], [m.x, m.y, m.z]));
+                }
+            }
+            parts.push(Part {
+                collider: handle,
+                local,
+                color,
+                kind,
+            });
+        }
+        // Draw in a fixed order: handles are allocated deterministically.
+        parts.sort_by_key(|p| p.collider.into_raw_parts());
+        Self {
+            parts,
+            marker: MarkerModel::default(),
+        }
+    }
+
+    /// The triangles at the colliders' current poses (world frame), appended to `out`.
+    pub fn vertices(&self, world: &SimWorld, out: &mut Vec<Vertex>) {
+        out.clear();
+        for part in &self.parts {
+            let Some(collider) = world.physics.colliders.get(part.collider) else {
+                continue;
+            };
+            let Some(body) = collider.parent().and_then(|b| world.physics.bodies.get(b)) else {
+                continue;
+            };
+            let pose = *body.position();
+            for (p, n) in &part.local {
+                let q = pose * Vector::new(p[0], p[1], p[2]);
+                let m = pose.rotation * Vector::new(n[0], n[1], n[2]);
+                out.push(Vertex {
+                    position: [q.x, q.y, q.z],
+                    normal: [m.x, m.y, m.z],
+                    color: part.color,
+                    kind: part.kind,
+                });
+            }
+        }
+    }
+
+    /// The 16 square corners of the marker projected with `k` from a camera at
+    /// `world_from_camera`, or `None` if any is not in front of the camera.
+    pub fn marker_corners(
+        &self,
+        world_from_marker: &Isometry3<f64>,
+        world_from_camera: &Isometry3<f64>,
+        k: &Intrinsics,
+    ) -> Option<[[f64; 2]; 16]> {
+        let camera_from_marker = world_from_camera.inverse() * world_from_marker;
+        let mut out = [[0.0; 2]; 16];
+        for s in 0..4 {
+            for (c, corner) in self.marker.square_corners(s).iter().enumerate() {
+                let p = camera_from_marker * Point3::new(corner.x, corner.y, 0.0);
+                if p.z <= 1e-3 {
+                    return None;
+                }
+                let px = k.project(&p);
+                out[4 * s + c] = [px.x, px.y];
+            }
+        }
+        Some(out)
+    }
+}
+
+impl SimWorld {
+    /// Colours (linear RGB) and shader kinds of the bodies.
+    fn body_colors(&self) -> std::collections::HashMap<RigidBodyHandle, ([f32; 3], u32)> {
+        let mut colors = std::collections::HashMap::new();
+        for (name, &handle) in &self.bodies {
+            let c = match name.as_str() {
+                "chassis_link" => [0.95, 0.75, 0.1],
+                n if n.ends_with("wheel_link") => [0.08, 0.08, 0.08],
+                "wrist_3_link" | "left_finger_link" | "right_finger_link" => [0.2, 0.2, 0.22],
+                n if n == "shoulder_link" || n.starts_with("wrist") => [0.45, 0.62, 0.8],
+                _ => [0.6, 0.62, 0.65],
+            };
+            colors.insert(handle, (c, 0));
+        }
+        colors.insert(self.scene_bodies.ground, ([0.62, 0.6, 0.56], 0));
+        colors.insert(self.scene_bodies.board, ([1.0, 1.0, 1.0], 1));
+        colors.insert(self.scene_bodies.table, ([0.25, 0.38, 0.7], 0));
+        colors.insert(self.bottle, ([0.45, 0.75, 0.5], 0));
+        colors
+    }
+}
+
+/// Marker grey levels: the white board and its black squares (linear, before shading).
+pub const MARKER_LEVELS: [f32; 2] = [0.95, 0.06];
+
+impl SimWorld {
+    /// Renders what a camera at `world_from_camera` with intrinsics `k` sees of this world.
+    pub fn render_view(
+        &self,
+        geometry: &SceneGeometry,
+        renderer: &mut super::Renderer,
+        world_from_camera: &Isometry3<f64>,
+        k: &Intrinsics,
+        scratch: &mut Vec<Vertex>,
+    ) -> Result<image::RgbImage, super::RenderError> {
+        geometry.vertices(self, scratch);
+        let corners =
+            geometry.marker_corners(&self.scenario.world_from_marker(), world_from_camera, k);
+        renderer.render(&super::FrameInputs {
+            vertices: scratch,
+            world_from_camera: *world_from_camera,
+            intrinsics: *k,
+            marker_corners_px: corners,
+            marker_levels: MARKER_LEVELS,
+        })
+    }
+
+    /// Renders the eye-in-hand camera's view (the ground-truth camera pose, the scenario's
+    /// intrinsics).
+    pub fn render_camera(
+        &self,
+        geometry: &SceneGeometry,
+        renderer: &mut super::Renderer,
+        scratch: &mut Vec<Vertex>,
+    ) -> Result<image::RgbImage, super::RenderError> {
+        let camera = self
+            .true_world_from_camera()
+            .ok_or_else(|| super::RenderError::Gpu("the robot has no wrist_3_link".into()))?;
+        self.render_view(
+            geometry,
+            renderer,
+            &camera,
+            &self.scenario.intrinsics(),
+            scratch,
+        )
+    }
+}

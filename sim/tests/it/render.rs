@@ -1,0 +1,131 @@
+use hvs_control::camera::Intrinsics;
+use hvs_control::vision::{DetectorConfig, MarkerModel, detect};
+use hvs_sim::render::{Renderer, SceneGeometry};
+use hvs_sim::{Scenario, SimWorld};
+use nalgebra::{Isometry3, Matrix3, Point3, Rotation3, Translation3, UnitQuaternion, Vector3};
+
+/// A camera at `eye` looking at `target` (world), upright (image y towards world −z), rolled.
+fn look_at(eye: Vector3<f64>, target: Vector3<f64>, roll: f64) -> Isometry3<f64> {
+    let z = (target - eye).normalize();
+    let x = (-Vector3::z()).cross(&z).normalize();
+    let y = z.cross(&x);
+    let r = Rotation3::from_matrix_unchecked(Matrix3::from_columns(&[x, y, z]))
+        * Rotation3::from_axis_angle(&Vector3::z_axis(), roll);
+    Isometry3::from_parts(
+        Translation3::from(eye),
+        UnitQuaternion::from_rotation_matrix(&r),
+    )
+}
+
+/// Square centres found by the detector in rendered frames are the analytic pinhole
+/// projections, over many poses, fx ≠ fy, off-centre principal points and odd image sizes.
+#[test]
+fn rendered_marker_matches_the_pinhole_model() {
+    let scenario = Scenario::default();
+    let world = SimWorld::new(&scenario).unwrap();
+    let geometry = SceneGeometry::new(&world);
+    let marker = MarkerModel::default();
+    let world_from_marker = scenario.world_from_marker();
+    let cameras = [
+        Intrinsics::new(700.0, 700.0, 640.0, 360.0, 1280, 720).unwrap(),
+        Intrinsics::new(650.0, 690.0, 300.7, 250.2, 641, 479).unwrap(),
+        Intrinsics::new(520.0, 510.0, 410.3, 290.9, 803, 601).unwrap(),
+    ];
+    let mut scratch = Vec::new();
+    let mut worst = 0.0f64;
+    let mut count = 0;
+    for k in cameras {
+        let mut renderer = Renderer::new(k.width, k.height).unwrap();
+        for (i, (dist, bearing, height, roll)) in [
+            (0.40f64, 0.0f64, 0.80, 0.0),
+            (0.55, 0.15, 0.86, 0.05),
+            (0.8, -0.3, 0.95, -0.1),
+            (1.2, 0.5, 1.0, 0.2),
+            (1.8, -0.6, 1.1, 0.0),
+            (2.6, 0.35, 1.6, -0.15),
+        ]
+        .into_iter()
+        .enumerate()
+        {
+            // Cameras in front of the board (world −y), looking at a point near its centre.
+            let eye = Vector3::new(dist * bearing.sin(), -dist * bearing.cos(), height);
+            let target =
+                world_from_marker.translation.vector + Vector3::new(0.02 * i as f64, 0.0, -0.01);
+            let camera = look_at(eye, target, roll);
+            let img = world
+                .render_view(&geometry, &mut renderer, &camera, &k, &mut scratch)
+                .unwrap();
+            let grey = image::DynamicImage::ImageRgb8(img).to_luma8();
+            let found = detect(&grey, &marker, &DetectorConfig::default()).unwrap_or_else(|e| {
+                panic!("{}x{} view {i}: marker not found: {e}", k.width, k.height)
+            });
+            let camera_from_marker = camera.inverse() * world_from_marker;
+            for (s, p) in found.points.iter().enumerate() {
+                let c = marker.centres[s];
+                let truth = k.project(&(camera_from_marker * Point3::new(c.x, c.y, 0.0)));
+                let err = (p - truth).norm();
+                worst = worst.max(err);
+                count += 1;
+                assert!(
+                    err < 0.25,
+                    "{}x{} view {i} square {s}: {err:.3} px from the pinhole projection",
+                    k.width,
+                    k.height
+                );
+            }
+        }
+    }
+    eprintln!("rendered square centres: worst {worst:.4} px over {count} points");
+}
+
+/// The same state renders to the same bytes.
+#[test]
+fn rendering_is_deterministic() {
+    let world = SimWorld::new(&Scenario::default()).unwrap();
+    let geometry = SceneGeometry::new(&world);
+    let mut renderer = Renderer::new(640, 360).unwrap();
+    let k = Intrinsics::new(350.0, 350.0, 320.0, 180.0, 640, 360).unwrap();
+    let camera = look_at(
+        Vector3::new(0.3, -1.5, 1.0),
+        Vector3::new(0.0, 0.0, 0.8),
+        0.0,
+    );
+    let mut scratch = Vec::new();
+    let a = world
+        .render_view(&geometry, &mut renderer, &camera, &k, &mut scratch)
+        .unwrap();
+    let b = world
+        .render_view(&geometry, &mut renderer, &camera, &k, &mut scratch)
+        .unwrap();
+    assert!(a.as_raw() == b.as_raw(), "two renders of one state differ");
+    // A size mismatch is an error, not a panic.
+    let wrong = Intrinsics::new(350.0, 350.0, 320.0, 180.0, 641, 360).unwrap();
+    assert!(
+        world
+            .render_view(&geometry, &mut renderer, &camera, &wrong, &mut scratch)
+            .is_err()
+    );
+}
+
+/// Every shader in shaders/ parses and validates with naga, without a GPU.
+#[test]
+fn shaders_validate_with_naga() {
+    let dir = concat!(env!("CARGO_MANIFEST_DIR"), "/../shaders");
+    let mut n = 0;
+    for entry in std::fs::read_dir(dir).unwrap() {
+        let path = entry.unwrap().path();
+        if path.extension().is_some_and(|e| e == "wgsl") {
+            let text = std::fs::read_to_string(&path).unwrap();
+            let module = naga::front::wgsl::parse_str(&text)
+                .unwrap_or_else(|e| panic!("{}: {}", path.display(), e.emit_to_string(&text)));
+            naga::valid::Validator::new(
+                naga::valid::ValidationFlags::all(),
+                naga::valid::Capabilities::default(),
+            )
+            .validate(&module)
+            .unwrap_or_else(|e| panic!("{}: {e:?}", path.display()));
+            n += 1;
+        }
+    }
+    assert!(n >= 1, "no shaders found in {dir}");
+}
