@@ -268,3 +268,22 @@ fn snapshot_then_detect_agree_and_nothing_is_overwritten() {
     );
     std::fs::remove_dir_all(&dir).unwrap();
 }
+
+/// Without a usable adapter (here: a backend this build does not have), rendering fails with a
+/// message that names the system packages providing one.
+#[test]
+fn no_adapter_is_a_clear_error() {
+    let out = std::env::temp_dir().join(format!("hvs-noadapter-{}.png", std::process::id()));
+    let o = Command::new(env!("CARGO_BIN_EXE_hvs"))
+        .args(["snapshot", "--out", out.to_str().unwrap()])
+        .env("WGPU_BACKEND", "metal")
+        .output()
+        .unwrap();
+    assert_clean_error(&o, "no graphics adapter found");
+    assert!(
+        stderr(&o).contains("mesa-vulkan-drivers") && stderr(&o).contains("libegl-mesa0"),
+        "{}",
+        stderr(&o)
+    );
+    assert!(!out.exists());
+}
