@@ -22,6 +22,71 @@ pub enum Command {
     Detect(DetectArgs),
     /// Render the camera's view of a scenario's initial state, with the expected marker points.
     Snapshot(SnapshotArgs),
+    /// Servo a free-flying camera on four points (IBVS, PBVS or HVS), as ViSP's vpSimulatorCamera.
+    ServoCamera(ServoCameraArgs),
+}
+
+/// The servo laws by name.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub enum LawName {
+    /// Image-based.
+    Ibvs,
+    /// Position-based.
+    Pbvs,
+    /// Hybrid (Eq. 33).
+    Hvs,
+}
+
+/// The interaction matrix the image part inverts.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub enum InteractionName {
+    /// At the current features.
+    Current,
+    /// At the desired features.
+    Desired,
+    /// The mean of both.
+    Mean,
+}
+
+/// `hvs servo-camera`.
+#[derive(Debug, Args)]
+pub struct ServoCameraArgs {
+    /// The law.
+    #[arg(long, value_enum)]
+    pub law: LawName,
+    /// Start pose camera_from_object: TX,TY,TZ,TUX,TUY,TUZ (m, rad; θu as ViSP's vpPoseVector).
+    #[arg(long, value_name = "TX,TY,TZ,TUX,TUY,TUZ", allow_hyphen_values = true, value_parser = parse_list)]
+    pub start: NumberList,
+    /// Goal pose camera_from_object, as --start.
+    #[arg(long, value_name = "TX,TY,TZ,TUX,TUY,TUZ", allow_hyphen_values = true, value_parser = parse_list)]
+    pub goal: NumberList,
+    /// Side of the square whose corners are the four points (m).
+    #[arg(long, default_value_t = 0.2)]
+    pub square: f64,
+    /// Gain λ of the image part (1/s).
+    #[arg(long, default_value_t = 0.5)]
+    pub gain: f64,
+    /// Gain κ of the position part (1/s); default: the same as --gain.
+    #[arg(long)]
+    pub kappa: Option<f64>,
+    /// Control period (s).
+    #[arg(long, default_value_t = 0.04)]
+    pub dt: f64,
+    /// Interaction matrix of the image part.
+    #[arg(long, value_enum, default_value_t = InteractionName::Current)]
+    pub interaction: InteractionName,
+    /// Adaptive gain instead of --gain: λ(0), λ(∞), slope at 0 (ViSP's vpAdaptiveGain).
+    #[arg(long, value_name = "L0,LINF,SLOPE", value_parser = parse_list)]
+    pub adaptive: Option<NumberList>,
+    /// Stop when the sum of squared normalized image errors is below this.
+    #[arg(long, default_value_t = 1e-4)]
+    pub stop: f64,
+    /// Largest number of iterations.
+    #[arg(long, default_value_t = 2000)]
+    pub max_iter: usize,
+    /// Print one JSON object with the whole trajectory.
+    #[arg(long)]
+    pub json: bool,
 }
 
 /// `hvs snapshot`.

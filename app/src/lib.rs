@@ -9,6 +9,7 @@ pub mod cli;
 pub mod detect;
 pub mod frames;
 pub mod inspect;
+pub mod servo_camera;
 pub mod snapshot;
 
 /// Runs one parsed command line.
@@ -17,5 +18,6 @@ pub fn run(cli: &cli::Cli, out: &mut dyn Write) -> anyhow::Result<()> {
         cli::Command::Inspect(args) => inspect::run(args, out),
         cli::Command::Detect(args) => detect::run(args, out),
         cli::Command::Snapshot(args) => snapshot::run(args, out),
+        cli::Command::ServoCamera(args) => servo_camera::run(args, out),
     }
 }

@@ -12,6 +12,7 @@
 //! - [`so3`]: θu and the paper's Eq. (53).
 //! - [`frames`]: the frame chain of Eqs. (50)-(54).
 //! - [`kalman`]: the gripper-pose Kalman filter (Eqs. 41-49).
+//! - [`free_camera`]: a free-flying camera servoed on four points (as ViSP's vpSimulatorCamera).
 //! - [`saturation`], [`gain`]: direction-keeping velocity limits and ViSP's adaptive gain.
 //! - [`robot`]: the robot and camera traits the servo loop drives, a test double, a limiter.
 //! - [`vision`]: the marker, its detector (projected square centres and 16 corners) and the
@@ -24,6 +25,7 @@ pub use error::{Error, Result};
 
 pub mod camera;
 pub mod frames;
+pub mod free_camera;
 pub mod gain;
 pub mod ibvs;
 pub mod interaction;

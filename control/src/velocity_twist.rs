@@ -57,6 +57,18 @@ pub fn integrate_world_twist(
     )
 }
 
+/// The SE(3) exponential of a body twist held for `dt_secs`: the motion `frame_from_moved`
+/// (ViSP's `vpExponentialMap::direct(v, dt)`). Rotation `exp([ω dt]×)`, translation
+/// `J_l(ω dt) v dt` with `J_l` the left Jacobian of SO(3).
+pub fn exp_twist(twist: &nalgebra::Vector6<f64>, dt_secs: f64) -> Isometry3<f64> {
+    let w: Vector3<f64> = twist.fixed_rows::<3>(3) * dt_secs;
+    let v: Vector3<f64> = twist.fixed_rows::<3>(0) * dt_secs;
+    Isometry3::from_parts(
+        (crate::pbvs::l_w_inverse(&w) * v).into(),
+        nalgebra::UnitQuaternion::from_scaled_axis(w),
+    )
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

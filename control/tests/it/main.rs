@@ -3,6 +3,7 @@
 #![allow(missing_docs, clippy::unwrap_used)]
 
 mod finite_differences;
+mod free_camera;
 mod reference_kinematics;
 mod reference_numeric;
 mod reference_visp;
