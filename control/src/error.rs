@@ -93,6 +93,14 @@ pub enum Error {
         /// Why.
         reason: String,
     },
+    /// The servo loop lost the marker for longer than it may.
+    #[error("marker not seen for {secs:.1} s (last reason: {reason})")]
+    MarkerLost {
+        /// Why the detector found nothing, the last time.
+        reason: String,
+        /// How long it has been unseen.
+        secs: f64,
+    },
     /// A computation met a value that is not finite.
     #[error("{what} is not finite")]
     NonFinite {

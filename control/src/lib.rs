@@ -15,6 +15,7 @@
 //! - [`free_camera`]: a free-flying camera servoed on four points (as ViSP's vpSimulatorCamera).
 //! - [`saturation`], [`gain`]: direction-keeping velocity limits and ViSP's adaptive gain.
 //! - [`robot`]: the robot and camera traits the servo loop drives, a test double, a limiter.
+//! - [`servo_loop`]: the loop of Fig. 3, generic over the robot and camera traits.
 //! - [`vision`]: the marker, its detector (projected square centres and 16 corners) and the
 //!   planar pose (P4P) with its two-fold ambiguity.
 //!
@@ -36,6 +37,7 @@ pub mod pbvs;
 pub mod pinv;
 pub mod robot;
 pub mod saturation;
+pub mod servo_loop;
 pub mod so3;
 pub mod velocity_twist;
 pub mod vision;

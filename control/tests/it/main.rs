@@ -7,6 +7,7 @@ mod free_camera;
 mod reference_kinematics;
 mod reference_numeric;
 mod reference_visp;
+mod servo_loop;
 mod vision;
 
 use nalgebra::{

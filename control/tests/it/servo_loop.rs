@@ -1,0 +1,218 @@
+//! The servo loop driving the kinematic test double through a synthetic camera: HVS, IBVS and
+//! PBVS reach the grasp pose; the Lyapunov function of Eq. (36) falls; losing the marker stops
+//! the robot.
+
+use hvs_control::camera::Intrinsics;
+use hvs_control::kinematics::{
+    ARM_DOF, ArmJoints, BasePose, LinkNames, MobileManipulator, default_robot,
+};
+use hvs_control::law::ServoLaw;
+use hvs_control::robot::{Camera, DummyRobot, Frame, MobileBase};
+use hvs_control::saturation::VelocityLimits;
+use hvs_control::servo_loop::{ServoConfig, ServoLoop, ServoTarget, StepStatus};
+use hvs_control::vision::MarkerModel;
+use image::GrayImage;
+use nalgebra::{Isometry3, Point3, Translation3, UnitQuaternion, Vector2, Vector3};
+
+const GOAL_Q: [f64; 6] = [
+    2.8306046049171596,
+    -1.6043495407103026,
+    2.050543734148815,
+    -0.4461941934385125,
+    1.2598082781222626,
+    -std::f64::consts::PI,
+];
+
+/// Draws the marker's four squares (4x4 supersampled coverage) on a white board filling the view.
+struct SyntheticCamera {
+    k: Intrinsics,
+    marker: MarkerModel,
+    camera_from_marker: Isometry3<f64>,
+    visible: bool,
+    sequence: u64,
+    stamp: f64,
+}
+
+impl Camera for SyntheticCamera {
+    fn intrinsics(&self) -> Intrinsics {
+        self.k
+    }
+
+    fn latest_frame(&mut self) -> hvs_control::Result<Option<Frame>> {
+        let mut img = GrayImage::from_pixel(self.k.width, self.k.height, image::Luma([225]));
+        if self.visible {
+            for s in 0..4 {
+                let c = self.marker.square_corners(s).map(|p| {
+                    self.k
+                        .project(&(self.camera_from_marker * Point3::new(p.x, p.y, 0.0)))
+                });
+                let (lo, hi) = c
+                    .iter()
+                    .fold((c[0], c[0]), |(l, h), p| (l.inf(p), h.sup(p)));
+                let inside = |p: Vector2<f64>| {
+                    (0..4).all(|i| {
+                        let (a, b) = (c[i], c[(i + 1) % 4]);
+                        (b - a).x * (p - a).y - (b - a).y * (p - a).x >= 0.0
+                    })
+                };
+                for y in (lo.y.floor().max(0.0) as u32)
+                    ..=(hi.y.ceil().min(f64::from(self.k.height - 1)) as u32)
+                {
+                    for x in (lo.x.floor().max(0.0) as u32)
+                        ..=(hi.x.ceil().min(f64::from(self.k.width - 1)) as u32)
+                    {
+                        let mut n = 0;
+                        for sy in 0..4 {
+                            for sx in 0..4 {
+                                let p = Vector2::new(
+                                    f64::from(x) - 0.375 + 0.25 * f64::from(sx),
+                                    f64::from(y) - 0.375 + 0.25 * f64::from(sy),
+                                );
+                                n += u32::from(inside(p));
+                            }
+                        }
+                        let v = 225 - (205 * n / 16) as u8;
+                        img.put_pixel(x, y, image::Luma([v]));
+                    }
+                }
+            }
+        }
+        self.sequence += 1;
+        Ok(Some(Frame {
+            stamp_secs: self.stamp,
+            sequence: self.sequence,
+            image: img,
+        }))
+    }
+}
+
+fn setup(
+    law: ServoLaw,
+) -> (
+    MobileManipulator,
+    ServoLoop,
+    SyntheticCamera,
+    Isometry3<f64>,
+) {
+    let model = MobileManipulator::from_urdf(&default_robot(), &LinkNames::default()).unwrap();
+    let marker = MarkerModel::default();
+    let world_from_marker = Isometry3::from_parts(
+        Translation3::new(0.0, 0.0, 0.8),
+        UnitQuaternion::from_axis_angle(&Vector3::x_axis(), std::f64::consts::FRAC_PI_2),
+    );
+    let k = Intrinsics::new(500.0, 500.0, 320.0, 240.0, 640, 480).unwrap();
+    let target = ServoTarget::from_configuration(
+        &model,
+        &marker,
+        &world_from_marker,
+        &BasePose::new(0.0, -1.15, std::f64::consts::FRAC_PI_2),
+        &ArmJoints::from(GOAL_Q),
+        &k,
+    );
+    let limits = VelocityLimits::from_arm(model.arm(), 1.0, 1.0).unwrap();
+    let mut config = ServoConfig::paper(limits);
+    config.law = law;
+    let servo = ServoLoop::new(config, model.clone(), marker.clone(), target);
+    let camera = SyntheticCamera {
+        k,
+        marker,
+        camera_from_marker: Isometry3::identity(),
+        visible: true,
+        sequence: 0,
+        stamp: 0.0,
+    };
+    (model, servo, camera, world_from_marker)
+}
+
+fn run(law: ServoLaw, max_iterations: usize) -> (usize, Vec<f64>, f64) {
+    let (model, mut servo, mut camera, world_from_marker) = setup(law);
+    let mut robot = DummyRobot::new(
+        BasePose::new(0.25, -1.9, std::f64::consts::FRAC_PI_2 + 0.12),
+        ArmJoints::from(GOAL_Q) + ArmJoints::repeat(0.04),
+    );
+    let mut lyapunov = Vec::new();
+    for i in 0..max_iterations {
+        let k = model.kinematics(&robot.base, &robot.q);
+        camera.camera_from_marker = k.world_from_camera.inverse() * world_from_marker;
+        camera.stamp = robot.time_secs;
+        let report = servo.step(&mut robot, &mut camera).unwrap();
+        match report.status {
+            StepStatus::Converged => {
+                let err = (k.world_from_gripper.translation.vector
+                    - servo.target().world_from_goal.translation.vector)
+                    .norm();
+                return (i, lyapunov, err);
+            }
+            StepStatus::Servoing => lyapunov.push(report.law.unwrap().lyapunov()),
+            other => panic!("iteration {i}: {other:?}"),
+        }
+        for _ in 0..10 {
+            robot.step(0.01);
+        }
+    }
+    panic!("{law:?} did not converge in {max_iterations} iterations");
+}
+
+#[test]
+fn hvs_ibvs_and_pbvs_reach_the_grasp_pose() {
+    for (name, law) in [
+        ("HVS", ServoLaw::paper_hybrid()),
+        ("IBVS", ServoLaw::paper_ibvs()),
+        ("PBVS", ServoLaw::paper_pbvs()),
+    ] {
+        let (iterations, lyapunov, err) = run(law, 1500);
+        eprintln!(
+            "{name}: grasp pose after {iterations} iterations ({:.1} s), true gripper error {:.1} mm",
+            iterations as f64 * 0.1,
+            err * 1e3
+        );
+        assert!(err < 0.015, "{name}: converged {err} m from the goal");
+        if name == "HVS" {
+            // Eq. (36): after the transient V decreases (allowing detector noise).
+            let tail = &lyapunov[lyapunov.len() / 5..];
+            let rises = tail
+                .windows(2)
+                .filter(|w| w[1] > w[0] * 1.001 + 1e-6)
+                .count();
+            assert!(
+                rises * 20 < tail.len(),
+                "V rose in {rises} of {} periods",
+                tail.len()
+            );
+            assert!(tail.last().unwrap() < &(tail[0] * 0.05));
+        }
+    }
+}
+
+#[test]
+fn losing_the_marker_stops_the_robot_then_gives_up() {
+    let (_, mut servo, mut camera, world_from_marker) = setup(ServoLaw::paper_hybrid());
+    let model = MobileManipulator::from_urdf(&default_robot(), &LinkNames::default()).unwrap();
+    let mut robot = DummyRobot::new(
+        BasePose::new(0.25, -1.9, std::f64::consts::FRAC_PI_2),
+        ArmJoints::from(GOAL_Q),
+    );
+    let k = model.kinematics(&robot.base, &robot.q);
+    camera.camera_from_marker = k.world_from_camera.inverse() * world_from_marker;
+    assert_eq!(
+        servo.step(&mut robot, &mut camera).unwrap().status,
+        StepStatus::Servoing
+    );
+    assert!(robot.odometry().unwrap().v != 0.0 || robot.command.iter().any(|x| *x != 0.0));
+    camera.visible = false;
+    robot.time_secs += 0.1;
+    let r = servo.step(&mut robot, &mut camera).unwrap();
+    assert!(
+        matches!(r.status, StepStatus::MarkerLost { .. }),
+        "{:?}",
+        r.status
+    );
+    assert!(
+        robot.command.iter().all(|x| *x == 0.0),
+        "robot not stopped: {}",
+        robot.command
+    );
+    robot.time_secs += 3.0;
+    assert!(servo.step(&mut robot, &mut camera).is_err(), "no timeout");
+    let _ = ARM_DOF;
+}
