@@ -34,19 +34,19 @@ fn bench(c: &mut Criterion) {
     let mm = MobileManipulator::from_urdf(&default_robot(), &LinkNames::default()).unwrap();
     let k = Intrinsics::default();
     let world_from_marker = Isometry3::from_parts(
-        nalgebra::Translation3::new(0.0, 0.0, 0.8),
+        nalgebra::Translation3::new(0.0, 0.0, 1.1),
         nalgebra::UnitQuaternion::from_axis_angle(
             &nalgebra::Vector3::x_axis(),
             std::f64::consts::FRAC_PI_2,
         ),
     );
     let q_goal = ArmJoints::from([
-        2.830_604_6,
-        -1.604_349_5,
-        2.050_543_7,
-        -0.446_194_2,
-        1.259_808_3,
-        -std::f64::consts::PI,
+        2.8827367027515476,
+        -1.2735526433482895,
+        2.2321252392140316,
+        -1.6770811057720414,
+        1.374039284832263,
+        -2.9722863259131644,
     ]);
     let goal = mm.kinematics(
         &BasePose::new(0.0, -1.15, std::f64::consts::FRAC_PI_2),

@@ -8,6 +8,7 @@
 //!
 //! Rapier uses glam (f32) inside; conversions to hvs-control's nalgebra happen in `convert` only.
 
+pub use camera::SimCamera;
 pub use error::{Error, Result};
 pub use scenario::Scenario;
 pub use world::SimWorld;
@@ -15,6 +16,7 @@ pub use world::SimWorld;
 pub mod render;
 pub mod scenario;
 
+mod camera;
 mod convert;
 mod error;
 mod merge;

@@ -18,6 +18,8 @@ pub struct Scenario {
     pub name: String,
     /// The robot's start.
     pub robot: RobotSetup,
+    /// The grasp configuration the servo drives to.
+    pub goal: GoalSetup,
     /// The eye-in-hand camera.
     pub camera: CameraSetup,
     /// The physics.
@@ -39,6 +41,16 @@ pub struct RobotSetup {
     /// Base pose `[x, y, alpha]` (m, m, rad).
     pub base: [f64; 3],
     /// Arm joint positions (rad), shoulder first.
+    pub joints: [f64; 6],
+}
+
+/// `[goal]`: the grasp configuration (base pose and arm joints) the servo laws drive to.
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct GoalSetup {
+    /// Base pose `[x, y, alpha]` (m, m, rad).
+    pub base: [f64; 3],
+    /// Arm joint positions (rad).
     pub joints: [f64; 6],
 }
 
@@ -139,6 +151,7 @@ impl Default for Scenario {
         Self {
             name: "paper".into(),
             robot: RobotSetup::default(),
+            goal: GoalSetup::default(),
             camera: CameraSetup::default(),
             physics: PhysicsSetup::default(),
             noise: NoiseSetup::default(),
@@ -160,6 +173,22 @@ impl Default for RobotSetup {
                 -0.4461941934385125,
                 1.2598082781222626,
                 -std::f64::consts::PI,
+            ],
+        }
+    }
+}
+
+impl Default for GoalSetup {
+    fn default() -> Self {
+        Self {
+            base: [0.0, -1.15, std::f64::consts::FRAC_PI_2],
+            joints: [
+                2.8827367027515476,
+                -1.2735526433482895,
+                2.2321252392140316,
+                -1.6770811057720414,
+                1.374039284832263,
+                -2.9722863259131644,
             ],
         }
     }
@@ -200,7 +229,7 @@ impl Default for NoiseSetup {
 impl Default for MarkerSetup {
     fn default() -> Self {
         Self {
-            centre: [0.0, 0.0, 0.8],
+            centre: [0.0, 0.0, 1.1],
             yaw: -std::f64::consts::FRAC_PI_2,
         }
     }
@@ -209,8 +238,8 @@ impl Default for MarkerSetup {
 impl Default for TableSetup {
     fn default() -> Self {
         Self {
-            centre: [0.0, -0.35],
-            size: [0.8, 0.5, 0.55],
+            centre: [0.0, -0.22],
+            size: [0.8, 0.36, 0.50],
         }
     }
 }
@@ -264,6 +293,12 @@ impl Scenario {
         }
         if !finite(&self.robot.joints) {
             return fail("robot", "joints", "must be finite".into());
+        }
+        if !finite(&self.goal.base) {
+            return fail("goal", "base", "must be finite".into());
+        }
+        if !finite(&self.goal.joints) {
+            return fail("goal", "joints", "must be finite".into());
         }
         let [fx, fy, cx, cy] = self.camera.intrinsics;
         if Intrinsics::new(fx, fy, cx, cy, self.camera.size[0], self.camera.size[1]).is_err() {
@@ -377,6 +412,17 @@ impl Scenario {
     /// The arm's start configuration.
     pub fn joints(&self) -> ArmJoints {
         ArmJoints::from(self.robot.joints)
+    }
+
+    /// The grasp configuration's base pose.
+    pub fn goal_base(&self) -> BasePose {
+        let [x, y, a] = self.goal.base;
+        BasePose::new(x, y, a)
+    }
+
+    /// The grasp configuration's arm joints.
+    pub fn goal_joints(&self) -> ArmJoints {
+        ArmJoints::from(self.goal.joints)
     }
 
     /// The camera intrinsics.

@@ -15,6 +15,16 @@ use image::GrayImage;
 use nalgebra::{Isometry3, Point3, Translation3, UnitQuaternion, Vector2, Vector3};
 
 const GOAL_Q: [f64; 6] = [
+    2.8827367027515476,
+    -1.2735526433482895,
+    2.2321252392140316,
+    -1.6770811057720414,
+    1.374039284832263,
+    -2.9722863259131644,
+];
+
+/// The scenario's start configuration: the camera level, seeing the marker from afar.
+const START_Q: [f64; 6] = [
     2.8306046049171596,
     -1.6043495407103026,
     2.050543734148815,
@@ -97,7 +107,7 @@ fn setup(
     let model = MobileManipulator::from_urdf(&default_robot(), &LinkNames::default()).unwrap();
     let marker = MarkerModel::default();
     let world_from_marker = Isometry3::from_parts(
-        Translation3::new(0.0, 0.0, 0.8),
+        Translation3::new(0.0, 0.0, 1.1),
         UnitQuaternion::from_axis_angle(&Vector3::x_axis(), std::f64::consts::FRAC_PI_2),
     );
     let k = Intrinsics::new(500.0, 500.0, 320.0, 240.0, 640, 480).unwrap();
@@ -190,7 +200,7 @@ fn losing_the_marker_stops_the_robot_then_gives_up() {
     let model = MobileManipulator::from_urdf(&default_robot(), &LinkNames::default()).unwrap();
     let mut robot = DummyRobot::new(
         BasePose::new(0.25, -1.9, std::f64::consts::FRAC_PI_2),
-        ArmJoints::from(GOAL_Q),
+        ArmJoints::from(START_Q),
     );
     let k = model.kinematics(&robot.base, &robot.q);
     camera.camera_from_marker = k.world_from_camera.inverse() * world_from_marker;

@@ -162,7 +162,7 @@ fg, fc = model.getFrameId("gripper_tcp"), model.getFrameId("camera_optical_frame
 Kz = dict(fx=700.0, fy=700.0, cx=640.0, cy=360.0)
 world_from_marker = np.eye(4)
 world_from_marker[:3, :3] = np.column_stack([[1, 0, 0], [0, 0, 1], [0, -1, 0]])  # marker x = X, y = Z, z = -Y
-world_from_marker[:3, 3] = [0, 0, 0.8]
+world_from_marker[:3, 3] = [0, 0, 1.1]
 
 
 def pose_of(q):
@@ -189,11 +189,10 @@ def lw_inv(phi):
     return np.eye(3) + (1 - math.cos(th)) / th**2 * sk + (th - math.sin(th)) / th**3 * sk @ sk
 
 
-# Goal: base at (0, -1.15, pi/2) facing the marker, the arm holding the camera 0.40 m in front
-# of the marker centre, frontal and upright (solved once by least squares on Pinocchio's FK);
+# Goal: the scenario's grasp configuration (base at (0, -1.15, pi/2), the tool centre point on
+# the bottle's axis, the camera pitched up 40 deg at the marker centre 1.1 m high);
 # current: perturbed around it.
-q_goal_arm = np.array([2.8306046049171596, -1.6043495407103026, 2.050543734148815, -0.4461941934385125,
-                       1.2598082781222626, -math.pi])
+q_goal_arm = np.array([2.8827367027515476, -1.2735526433482895, 2.2321252392140316, -1.6770811057720414, 1.374039284832263, -2.9722863259131644])
 hvs = []
 for k in range(6):
     base_goal = np.array([0.0, -1.15, math.pi / 2])

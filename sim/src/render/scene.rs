@@ -152,7 +152,8 @@ impl SimWorld {
         colors.insert(self.scene_bodies.ground, ([0.62, 0.6, 0.56], 0));
         colors.insert(self.scene_bodies.board, ([1.0, 1.0, 1.0], 1));
         colors.insert(self.scene_bodies.table, ([0.25, 0.38, 0.7], 0));
-        colors.insert(self.bottle, ([0.45, 0.75, 0.5], 0));
+        // A clear water bottle: light, as the paper's.
+        colors.insert(self.bottle, ([0.8, 0.9, 0.95], 0));
         colors
     }
 }
