@@ -21,3 +21,25 @@ pub const PAPER_SCENARIO_TOML: &str = include_str!("paper.toml");
 
 /// File name under which [`PAPER_SCENARIO_TOML`] is reported in messages.
 pub const PAPER_SCENARIO_TOML_NAME: &str = "<embedded>/paper.toml";
+
+/// Arm joints of the paper scenario's start: the camera level, seeing the marker from about 2 m
+/// (rad, shoulder pan first). `paper.toml` spells the same numbers out (a test keeps them equal).
+pub const PAPER_START_JOINTS: [f64; 6] = [
+    2.830_604_604_917_159_6,
+    -1.604_349_540_710_302_6,
+    2.050_543_734_148_815,
+    -0.446_194_193_438_512_5,
+    1.259_808_278_122_262_6,
+    -std::f64::consts::PI,
+];
+
+/// Arm joints of the paper scenario's grasp configuration (base at (0, −1.15, π/2)): the tool centre
+/// point on the bottle's axis at 0.65 m, the camera pitched up 40° at the marker centre.
+pub const PAPER_GOAL_JOINTS: [f64; 6] = [
+    2.882_736_702_751_547_6,
+    -1.273_552_643_348_289_5,
+    2.232_125_239_214_031_6,
+    -1.677_081_105_772_041_4,
+    1.374_039_284_832_263,
+    -2.972_286_325_913_164_4,
+];

@@ -40,14 +40,7 @@ fn bench(c: &mut Criterion) {
             std::f64::consts::FRAC_PI_2,
         ),
     );
-    let q_goal = ArmJoints::from([
-        2.8827367027515476,
-        -1.2735526433482895,
-        2.2321252392140316,
-        -1.6770811057720414,
-        1.374039284832263,
-        -2.9722863259131644,
-    ]);
+    let q_goal = ArmJoints::from(hvs_assets::PAPER_GOAL_JOINTS);
     let goal = mm.kinematics(
         &BasePose::new(0.0, -1.15, std::f64::consts::FRAC_PI_2),
         &q_goal,

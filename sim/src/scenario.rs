@@ -166,14 +166,7 @@ impl Default for RobotSetup {
     fn default() -> Self {
         Self {
             base: [1.5, -2.6, 2.0944],
-            joints: [
-                2.8306046049171596,
-                -1.6043495407103026,
-                2.050543734148815,
-                -0.4461941934385125,
-                1.2598082781222626,
-                -std::f64::consts::PI,
-            ],
+            joints: hvs_assets::PAPER_START_JOINTS,
         }
     }
 }
@@ -182,14 +175,7 @@ impl Default for GoalSetup {
     fn default() -> Self {
         Self {
             base: [0.0, -1.15, std::f64::consts::FRAC_PI_2],
-            joints: [
-                2.8827367027515476,
-                -1.2735526433482895,
-                2.2321252392140316,
-                -1.6770811057720414,
-                1.374039284832263,
-                -2.9722863259131644,
-            ],
+            joints: hvs_assets::PAPER_GOAL_JOINTS,
         }
     }
 }

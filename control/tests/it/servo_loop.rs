@@ -14,24 +14,10 @@ use hvs_control::vision::MarkerModel;
 use image::GrayImage;
 use nalgebra::{Isometry3, Point3, Translation3, UnitQuaternion, Vector2, Vector3};
 
-const GOAL_Q: [f64; 6] = [
-    2.8827367027515476,
-    -1.2735526433482895,
-    2.2321252392140316,
-    -1.6770811057720414,
-    1.374039284832263,
-    -2.9722863259131644,
-];
+const GOAL_Q: [f64; 6] = hvs_assets::PAPER_GOAL_JOINTS;
 
 /// The scenario's start configuration: the camera level, seeing the marker from afar.
-const START_Q: [f64; 6] = [
-    2.8306046049171596,
-    -1.6043495407103026,
-    2.050543734148815,
-    -0.4461941934385125,
-    1.2598082781222626,
-    -std::f64::consts::PI,
-];
+const START_Q: [f64; 6] = hvs_assets::PAPER_START_JOINTS;
 
 /// Draws the marker's four squares (4x4 supersampled coverage) on a white board filling the view.
 struct SyntheticCamera {
