@@ -22,4 +22,5 @@ mod error;
 mod merge;
 mod noise;
 mod robot;
+mod truth;
 mod world;
