@@ -11,8 +11,8 @@ fn scripted_grasp_lifts_the_bottle() {
     let mut scenario = Scenario::default();
     // The start configuration's level gripper (tool centre point 0.65 m high), 0.15 m back from
     // the bottle, with the bottle gripped at mid-height on a 0.55 m table. (The default scene's
-    // lower, shallower table, gripping the bottle at three-quarters height, is not yet verified
-    // here: the fingers stop 7 mm short of the bottle there.)
+    // lower table grips the bottle 5 cm above its centre, and there the first finger to touch
+    // tips the bottle over: a mid-height grasp configuration is still to be found.)
     scenario.robot.base = [0.0, -1.30, std::f64::consts::FRAC_PI_2];
     scenario.table.centre = [0.0, -0.35];
     scenario.table.size = [0.8, 0.5, 0.55];
