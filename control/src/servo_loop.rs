@@ -281,10 +281,7 @@ impl ServoLoop {
             }
         };
         // Eqs. (50), (54): the base pose from the view and the arm's kinematics.
-        let arm_base_from_gripper = self
-            .model
-            .kinematics(&BasePose::default(), &joints.positions)
-            .arm_base_from_gripper;
+        let arm_base_from_gripper = self.model.arm_base_from_gripper(&joints.positions);
         let base = frames::base_pose_from_view(
             &estimate,
             &arm_base_from_gripper,

@@ -45,7 +45,7 @@ impl SimCamera {
     /// Exposes a frame of `world` now; the next [`Camera::latest_frame`] returns it.
     pub fn capture(&mut self, world: &SimWorld) -> Result<(), RenderError> {
         let rgb = world.render_camera(&self.geometry, &mut self.renderer, &mut self.scratch)?;
-        let image = image::DynamicImage::ImageRgb8(rgb.clone()).to_luma8();
+        let image = image::imageops::grayscale(&rgb);
         self.sequence += 1;
         self.pending = Some(Frame {
             stamp_secs: world.time_secs(),

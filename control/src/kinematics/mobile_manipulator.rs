@@ -138,6 +138,15 @@ impl MobileManipulator {
         self.flange_from_camera.inverse() * self.flange_from_gripper
     }
 
+    /// `arm_base_from_gripper` alone (forward kinematics without Jacobians; it does not depend on
+    /// the base).
+    pub fn arm_base_from_gripper(&self, q: &ArmJoints) -> Isometry3<f64> {
+        self.arm
+            .forward(q.as_slice())
+            .expect("arm has ARM_DOF joints (checked in from_urdf)")
+            * self.flange_from_gripper
+    }
+
     /// Forward kinematics, arm Jacobian and global Jacobian at one configuration (one pass).
     pub fn kinematics(&self, base: &BasePose, q: &ArmJoints) -> Kinematics {
         let (arm_base_from_flange, j) = self

@@ -166,6 +166,7 @@ pub struct Renderer {
     bind_group: wgpu::BindGroup,
     uniform: wgpu::Buffer,
     color: wgpu::Texture,
+    color_view: wgpu::TextureView,
     depth_view: wgpu::TextureView,
     readback: wgpu::Buffer,
     vertices: wgpu::Buffer,
@@ -331,6 +332,7 @@ impl Renderer {
             wgpu::TextureUsages::RENDER_ATTACHMENT,
             "depth",
         );
+        let color_view = color.create_view(&Default::default());
         let depth_view = depth.create_view(&Default::default());
         // Rows of the readback buffer are padded to COPY_BYTES_PER_ROW_ALIGNMENT (256 B).
         let align = wgpu::COPY_BYTES_PER_ROW_ALIGNMENT;
@@ -355,6 +357,7 @@ impl Renderer {
             bind_group,
             uniform,
             color,
+            color_view,
             depth_view,
             readback,
             vertices,
@@ -420,13 +423,12 @@ impl Renderer {
             self.queue
                 .write_buffer(&self.vertices, 0, bytemuck::cast_slice(frame.vertices));
         }
-        let color_view = self.color.create_view(&Default::default());
         let mut encoder = self.device.create_command_encoder(&Default::default());
         {
             let mut pass = encoder.begin_render_pass(&wgpu::RenderPassDescriptor {
                 label: Some("scene"),
                 color_attachments: &[Some(wgpu::RenderPassColorAttachment {
-                    view: &color_view,
+                    view: &self.color_view,
                     depth_slice: None,
                     resolve_target: None,
                     ops: wgpu::Operations {
