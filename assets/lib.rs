@@ -43,3 +43,6 @@ pub const PAPER_GOAL_JOINTS: [f64; 6] = [
     1.374_039_284_832_263,
     -2.972_286_325_913_164_4,
 ];
+
+/// DejaVu Sans (Bitstream Vera licence, `fonts/DejaVu-LICENSE.txt`): the text of the plots.
+pub const PLOT_FONT_TTF: &[u8] = include_bytes!("fonts/DejaVuSans.ttf");

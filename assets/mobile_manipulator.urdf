@@ -211,12 +211,12 @@
   </joint>
   <link name="gripper_base_link">
     <inertial>
-      <origin xyz="0 0 0.05" rpy="0 0 0"/>
+      <origin xyz="0 0 0.03" rpy="0 0 0"/>
       <mass value="0.9"/>
-      <inertia ixx="0.00102" ixy="0" ixz="0" iyy="0.00129188" iyz="0" izz="0.000811875"/>
+      <inertia ixx="0.00054" ixy="0" ixz="0" iyy="0.000811875" iyz="0" izz="0.000811875"/>
     </inertial>
-    <visual><origin xyz="0 0 0.05" rpy="0 0 0"/><geometry><box size="0.085 0.06 0.1"/></geometry><material name="dark"/></visual>
-    <collision><origin xyz="0 0 0.05" rpy="0 0 0"/><geometry><box size="0.085 0.06 0.1"/></geometry></collision>
+    <visual><origin xyz="0 0 0.03" rpy="0 0 0"/><geometry><box size="0.085 0.06 0.06"/></geometry><material name="dark"/></visual>
+    <collision><origin xyz="0 0 0.03" rpy="0 0 0"/><geometry><box size="0.085 0.06 0.06"/></geometry></collision>
   </link>
   <joint name="gripper_mount_joint" type="fixed">
     <parent link="flange"/>
@@ -225,12 +225,12 @@
   </joint>
   <link name="left_finger_link">
     <inertial>
-      <origin xyz="0.006 0 0" rpy="0 0 0"/>
+      <origin xyz="0.006 0 -0.025" rpy="0 0 0"/>
       <mass value="0.05"/>
-      <inertia ixx="2.24333e-05" ixy="0" ixz="0" iyy="2.10167e-05" iyz="0" izz="2.61667e-06"/>
+      <inertia ixx="6.20167e-05" ixy="0" ixz="0" iyy="6.06e-05" iyz="0" izz="2.61667e-06"/>
     </inertial>
-    <visual><origin xyz="0.006 0 0" rpy="0 0 0"/><geometry><box size="0.012 0.022 0.07"/></geometry><material name="dark"/></visual>
-    <collision><origin xyz="0.006 0 0" rpy="0 0 0"/><geometry><box size="0.012 0.022 0.07"/></geometry></collision>
+    <visual><origin xyz="0.006 0 -0.025" rpy="0 0 0"/><geometry><box size="0.012 0.022 0.12"/></geometry><material name="dark"/></visual>
+    <collision><origin xyz="0.006 0 -0.025" rpy="0 0 0"/><geometry><box size="0.012 0.022 0.12"/></geometry></collision>
   </link>
   <joint name="left_finger_joint" type="prismatic">
     <parent link="gripper_base_link"/>
@@ -241,12 +241,12 @@
   </joint>
   <link name="right_finger_link">
     <inertial>
-      <origin xyz="-0.006 0 0" rpy="0 0 0"/>
+      <origin xyz="-0.006 0 -0.025" rpy="0 0 0"/>
       <mass value="0.05"/>
-      <inertia ixx="2.24333e-05" ixy="0" ixz="0" iyy="2.10167e-05" iyz="0" izz="2.61667e-06"/>
+      <inertia ixx="6.20167e-05" ixy="0" ixz="0" iyy="6.06e-05" iyz="0" izz="2.61667e-06"/>
     </inertial>
-    <visual><origin xyz="-0.006 0 0" rpy="0 0 0"/><geometry><box size="0.012 0.022 0.07"/></geometry><material name="dark"/></visual>
-    <collision><origin xyz="-0.006 0 0" rpy="0 0 0"/><geometry><box size="0.012 0.022 0.07"/></geometry></collision>
+    <visual><origin xyz="-0.006 0 -0.025" rpy="0 0 0"/><geometry><box size="0.012 0.022 0.12"/></geometry><material name="dark"/></visual>
+    <collision><origin xyz="-0.006 0 -0.025" rpy="0 0 0"/><geometry><box size="0.012 0.022 0.12"/></geometry></collision>
   </link>
   <joint name="right_finger_joint" type="prismatic">
     <parent link="gripper_base_link"/>

@@ -24,6 +24,49 @@ pub enum Command {
     Snapshot(SnapshotArgs),
     /// Servo a free-flying camera on four points (IBVS, PBVS or HVS), as ViSP's vpSimulatorCamera.
     ServoCamera(ServoCameraArgs),
+    /// Run one episode on the simulator: servo the robot to the bottle, grasp and lift it.
+    Run(RunArgs),
+    /// Run IBVS, PBVS and HVS from the same start and print the paper's Table 1.
+    Compare(CompareArgs),
+}
+
+/// `hvs run`.
+#[derive(Debug, Args)]
+pub struct RunArgs {
+    /// Scenario file (TOML); default: the embedded paper scenario.
+    pub scenario: Option<PathBuf>,
+    /// The servo law.
+    #[arg(long, value_enum, default_value_t = LawName::Hvs)]
+    pub method: LawName,
+    /// Output directory for run.csv, summary.json and the figures [default: out/METHOD].
+    #[arg(long, value_name = "DIR")]
+    pub out: Option<PathBuf>,
+    /// Also save the rendered camera frames as DIR/frame_NNNNNN.png.
+    #[arg(long, value_name = "DIR")]
+    pub frames: Option<PathBuf>,
+    /// Servo on the camera-only gripper pose (no Kalman filter).
+    #[arg(long)]
+    pub no_kalman: bool,
+    /// Overwrite existing output files (and old frames in the frames directory).
+    #[arg(long)]
+    pub force: bool,
+}
+
+/// `hvs compare`.
+#[derive(Debug, Args)]
+pub struct CompareArgs {
+    /// Scenario file (TOML); default: the embedded paper scenario.
+    pub scenario: Option<PathBuf>,
+    /// Output directory for comparison.json, the overlay figures and each method's files
+    /// [default: out/compare].
+    #[arg(long, value_name = "DIR")]
+    pub out: Option<PathBuf>,
+    /// Print exactly the comparison JSON on stdout.
+    #[arg(long)]
+    pub json: bool,
+    /// Overwrite existing output files.
+    #[arg(long)]
+    pub force: bool,
 }
 
 /// The servo laws by name.

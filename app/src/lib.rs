@@ -6,9 +6,12 @@
 use std::io::Write;
 
 pub mod cli;
+pub mod compare;
 pub mod detect;
 pub mod frames;
 pub mod inspect;
+pub mod plots;
+pub mod run;
 pub mod servo_camera;
 pub mod snapshot;
 
@@ -19,5 +22,7 @@ pub fn run(cli: &cli::Cli, out: &mut dyn Write) -> anyhow::Result<()> {
         cli::Command::Detect(args) => detect::run(args, out),
         cli::Command::Snapshot(args) => snapshot::run(args, out),
         cli::Command::ServoCamera(args) => servo_camera::run(args, out),
+        cli::Command::Run(args) => run::run(args, out),
+        cli::Command::Compare(args) => compare::run(args, out),
     }
 }

@@ -167,11 +167,13 @@ def main():
     parts.append(joint("flange_joint", "fixed", "wrist_3_link", "flange", origin()))
 
     # --- Gripper (Robotiq-85-like): body on the flange, two fingers sliding along flange x.
-    parts.append(link("gripper_base_link", 0.9, [("box", (0.085, 0.06, 0.10), (0, 0, 0.05))], "dark"))
+    # A short palm and long fingers: at the servo goal the gripper is pitched up 40 degrees, and a
+    # longer palm's lower front edge would reach the bottle before the pads are around it.
+    parts.append(link("gripper_base_link", 0.9, [("box", (0.085, 0.06, 0.06), (0, 0, 0.03))], "dark"))
     parts.append(joint("gripper_mount_joint", "fixed", "flange", "gripper_base_link", origin()))
     for side, sx in (("left", 1), ("right", -1)):
         # Pad inner face at the joint origin: x = ±(0.0425 − q); q = 0 open (85 mm), 0.0425 closed.
-        parts.append(link(f"{side}_finger_link", 0.05, [("box", (0.012, 0.022, 0.07), (sx * 0.006, 0, 0))], "dark"))
+        parts.append(link(f"{side}_finger_link", 0.05, [("box", (0.012, 0.022, 0.12), (sx * 0.006, 0, -0.025))], "dark"))
         parts.append(joint(f"{side}_finger_joint", "prismatic", "gripper_base_link", f"{side}_finger_link",
                            origin((sx * 0.0425, 0, 0.145)), axis=(-sx, 0, 0), limit=(0.0, 0.0425, 100.0, 0.1)))
     # Tool centre point: between the finger pads, axes parallel to the flange (z = approach).

@@ -28,6 +28,7 @@ pub mod camera;
 pub mod frames;
 pub mod free_camera;
 pub mod gain;
+pub mod grasp;
 pub mod ibvs;
 pub mod interaction;
 pub mod kalman;

@@ -10,7 +10,9 @@
 //! `marker_timeout_secs` have passed, then the loop fails. The grasp pose is reached when the
 //! position error, the rotation error and the image error are all below [`GraspCriterion`].
 
-use nalgebra::{Isometry3, Point3, Vector2};
+use std::time::Instant;
+
+use nalgebra::{Isometry3, Point3, Translation3, Vector2, Vector3};
 
 use crate::camera::Intrinsics;
 use crate::error::{Error, Result};
@@ -105,13 +107,60 @@ impl ServoTarget {
         k: &Intrinsics,
     ) -> Self {
         let goal = model.kinematics(base, q);
-        let camera_from_marker = goal.world_from_camera.inverse() * world_from_marker;
-        let desired = view(&camera_from_marker, marker, k);
+        Self::from_gripper_pose(
+            &goal.world_from_gripper,
+            &model.camera_from_gripper(),
+            marker,
+            world_from_marker,
+            k,
+        )
+    }
+
+    /// The target for bringing the gripper to `world_from_goal`, with the camera mounted at
+    /// `camera_from_gripper`.
+    pub fn from_gripper_pose(
+        world_from_goal: &Isometry3<f64>,
+        camera_from_gripper: &Isometry3<f64>,
+        marker: &MarkerModel,
+        world_from_marker: &Isometry3<f64>,
+        k: &Intrinsics,
+    ) -> Self {
+        let world_from_camera = world_from_goal * camera_from_gripper.inverse();
+        let camera_from_marker = world_from_camera.inverse() * world_from_marker;
         Self {
             world_from_marker: *world_from_marker,
-            world_from_goal: goal.world_from_gripper,
-            desired,
+            world_from_goal: *world_from_goal,
+            desired: view(&camera_from_marker, marker, k),
         }
+    }
+
+    /// The pre-grasp target: the same gripper orientation, `standoff` metres back along the
+    /// horizontal direction of the gripper's approach axis (its z), so that the last part of the
+    /// approach is a straight, level move that brings the open fingers around the object
+    /// without the palm sweeping over the table. A vertical approach axis has no horizontal
+    /// direction: the target is then `standoff` above the goal.
+    pub fn pre_grasp(
+        &self,
+        standoff: f64,
+        camera_from_gripper: &Isometry3<f64>,
+        marker: &MarkerModel,
+        k: &Intrinsics,
+    ) -> Self {
+        let approach = self.world_from_goal.rotation * Vector3::z();
+        let horizontal = Vector3::new(approach.x, approach.y, 0.0);
+        let back = if horizontal.norm() > 1e-6 {
+            -horizontal.normalize() * standoff
+        } else {
+            Vector3::z() * standoff
+        };
+        let pre = Translation3::from(back) * self.world_from_goal;
+        Self::from_gripper_pose(
+            &pre,
+            camera_from_gripper,
+            marker,
+            &self.world_from_marker,
+            k,
+        )
     }
 }
 
@@ -162,6 +211,27 @@ pub struct StepReport {
     pub law: Option<LawOutput>,
     /// Smallest singular value of the global Jacobian.
     pub jacobian_sigma_min: f64,
+    /// Wall-clock time spent in each stage of this period.
+    pub timing: StepTiming,
+}
+
+/// Wall-clock seconds one period spent in each stage.
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct StepTiming {
+    /// Marker detection.
+    pub detect_secs: f64,
+    /// Planar pose.
+    pub pose_secs: f64,
+    /// Frame chain, Kalman filter, law, J⁺, saturation and the command.
+    pub control_secs: f64,
+}
+
+impl std::ops::AddAssign for StepTiming {
+    fn add_assign(&mut self, rhs: Self) {
+        self.detect_secs += rhs.detect_secs;
+        self.pose_secs += rhs.pose_secs;
+        self.control_secs += rhs.control_secs;
+    }
 }
 
 /// The loop's state between periods.
@@ -176,8 +246,10 @@ pub struct ServoLoop {
     previous_pose: Option<Isometry3<f64>>,
     lost_since: Option<f64>,
     last_command: Command,
-    /// The global Jacobian under which `last_command` was computed (for the prediction).
+    /// The global Jacobian at the last period's configuration and the rates measured then
+    /// (encoders and wheel odometry), for the filter's prediction.
     last_jacobian: Option<GlobalJacobianMatrix>,
+    last_rates: Command,
     last_stamp: Option<f64>,
 }
 
@@ -200,6 +272,7 @@ impl ServoLoop {
             lost_since: None,
             last_command: Command::zeros(),
             last_jacobian: None,
+            last_rates: Command::zeros(),
             last_stamp: None,
         }
     }
@@ -209,11 +282,37 @@ impl ServoLoop {
         &self.target
     }
 
+    /// Aims at a new target from the next period on (the filter and pose tracking carry over).
+    pub fn set_target(&mut self, target: ServoTarget) {
+        self.target = target;
+    }
+
+    /// Changes when the target counts as reached, from the next period on.
+    pub fn set_criterion(&mut self, criterion: GraspCriterion) {
+        self.config.grasp = criterion;
+    }
+
+    /// The settings.
+    pub fn config(&self) -> &ServoConfig {
+        &self.config
+    }
+
+    /// The robot model.
+    pub fn model(&self) -> &MobileManipulator {
+        &self.model
+    }
+
+    /// The marker.
+    pub fn marker(&self) -> &MarkerModel {
+        &self.marker
+    }
+
     fn stop(
         &mut self,
         robot: &mut dyn Robot,
         status: StepStatus,
         sigma: f64,
+        timing: StepTiming,
     ) -> Result<StepReport> {
         robot.stop()?;
         self.last_command = Command::zeros();
@@ -226,6 +325,7 @@ impl ServoLoop {
             points: None,
             law: None,
             jacobian_sigma_min: sigma,
+            timing,
         })
     }
 
@@ -233,15 +333,28 @@ impl ServoLoop {
     /// the loop itself can meet ends in a [`StepStatus`].
     pub fn step(&mut self, robot: &mut dyn Robot, camera: &mut dyn Camera) -> Result<StepReport> {
         let joints = robot.joint_state()?;
+        let odometry = robot.odometry()?;
+        let measured = {
+            let mut m = Command::zeros();
+            m.fixed_rows_mut::<6>(0).copy_from(&joints.velocities);
+            m[6] = odometry.omega;
+            m[7] = odometry.v;
+            m
+        };
         let now = joints.stamp_secs;
         let k = camera.intrinsics();
+        let mut timing = StepTiming::default();
         let Some(frame) = camera.latest_frame()? else {
-            return self.lost(robot, now, "no new camera frame".into());
+            return self.lost(robot, now, "no new camera frame".into(), timing);
         };
-        let found = match detect(&frame.image, &self.marker, &self.detector) {
+        let clock = Instant::now();
+        let found = detect(&frame.image, &self.marker, &self.detector);
+        timing.detect_secs = clock.elapsed().as_secs_f64();
+        let found = match found {
             Ok(found) => found,
-            Err(reason) => return self.lost(robot, now, reason.to_string()),
+            Err(reason) => return self.lost(robot, now, reason.to_string(), timing),
         };
+        let clock = Instant::now();
         let pose = match solve_planar_pose(
             &self.marker.centres,
             &found.points,
@@ -250,8 +363,10 @@ impl ServoLoop {
             &PoseSettings::default(),
         ) {
             Ok(p) => p,
-            Err(e) => return self.lost(robot, now, e.to_string()),
+            Err(e) => return self.lost(robot, now, e.to_string(), timing),
         };
+        timing.pose_secs = clock.elapsed().as_secs_f64();
+        let clock = Instant::now();
         self.lost_since = None;
         self.previous_pose = Some(pose.camera_from_marker);
         let camera_from_gripper = self.model.camera_from_gripper();
@@ -273,8 +388,12 @@ impl ServoLoop {
                     Some(f) => f,
                     None => self.filter.insert(PoseKalmanFilter::new(&raw, settings)?),
                 };
+                // The odometry prediction: the rates measured by the encoders and the wheels at
+                // both ends of the interval (trapezoid), through the Jacobian of Eq. (17). The
+                // commanded rates would do on an ideal robot; a real base lags its command.
                 if let Some(j) = &self.last_jacobian {
-                    filter.predict(&(j * self.last_command), dt);
+                    let rates = 0.5 * (self.last_rates + measured);
+                    filter.predict(&(j * rates), dt);
                 }
                 filter.correct(&raw);
                 filter.pose()
@@ -315,7 +434,7 @@ impl ServoLoop {
         let reached = out.pose_error.fixed_rows::<3>(0).norm() < g.position_m
             && out.pose_error.fixed_rows::<3>(3).norm() < g.rotation_rad
             && pixel_rms < g.pixel_rms;
-        let report = |status, command| StepReport {
+        let report = |status, command, timing| StepReport {
             status,
             command,
             raw_gripper: Some(raw),
@@ -324,24 +443,36 @@ impl ServoLoop {
             points: Some(found.points),
             law: Some(out.clone()),
             jacobian_sigma_min: sigma,
+            timing,
         };
         if reached {
             robot.stop()?;
             self.last_command = Command::zeros();
-            return Ok(report(StepStatus::Converged, Command::zeros()));
+            timing.control_secs = clock.elapsed().as_secs_f64();
+            return Ok(report(StepStatus::Converged, Command::zeros(), timing));
         }
         let command = match saturate(&command, &self.config.limits) {
             Ok((c, _)) => c,
-            Err(Error::NonFinite { .. }) => return self.stop(robot, StepStatus::NonFinite, sigma),
+            Err(Error::NonFinite { .. }) => {
+                return self.stop(robot, StepStatus::NonFinite, sigma, timing);
+            }
             Err(e) => return Err(e),
         };
         robot.command(&command)?;
         self.last_command = command;
         self.last_jacobian = Some(kin.global_jacobian);
-        Ok(report(StepStatus::Servoing, command))
+        self.last_rates = measured;
+        timing.control_secs = clock.elapsed().as_secs_f64();
+        Ok(report(StepStatus::Servoing, command, timing))
     }
 
-    fn lost(&mut self, robot: &mut dyn Robot, now: f64, reason: String) -> Result<StepReport> {
+    fn lost(
+        &mut self,
+        robot: &mut dyn Robot,
+        now: f64,
+        reason: String,
+        timing: StepTiming,
+    ) -> Result<StepReport> {
         let since = *self.lost_since.get_or_insert(now);
         if now - since > self.config.marker_timeout_secs {
             robot.stop()?;
@@ -358,6 +489,7 @@ impl ServoLoop {
                 since_secs: since,
             },
             f64::NAN,
+            timing,
         )
     }
 }

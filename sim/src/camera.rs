@@ -4,6 +4,7 @@
 use hvs_control::camera::Intrinsics;
 use hvs_control::robot::{Camera, Frame};
 
+use crate::noise::ImageNoise;
 use crate::render::{RenderError, Renderer, SceneGeometry, Vertex};
 use crate::world::SimWorld;
 
@@ -16,6 +17,7 @@ pub struct SimCamera {
     pending: Option<Frame>,
     sequence: u64,
     last_rgb: Option<image::RgbImage>,
+    noise: Option<ImageNoise>,
 }
 
 impl std::fmt::Debug for SimCamera {
@@ -39,12 +41,20 @@ impl SimCamera {
             pending: None,
             sequence: 0,
             last_rgb: None,
+            noise: {
+                let n = &world.scenario().noise;
+                (n.image_std > 0.0).then(|| ImageNoise::new(n.image_std, n.seed))
+            },
         })
     }
 
-    /// Exposes a frame of `world` now; the next [`Camera::latest_frame`] returns it.
+    /// Exposes a frame of `world` now, with the scenario's sensor noise; the next
+    /// [`Camera::latest_frame`] returns it.
     pub fn capture(&mut self, world: &SimWorld) -> Result<(), RenderError> {
-        let rgb = world.render_camera(&self.geometry, &mut self.renderer, &mut self.scratch)?;
+        let mut rgb = world.render_camera(&self.geometry, &mut self.renderer, &mut self.scratch)?;
+        if let Some(noise) = &mut self.noise {
+            noise.apply(&mut rgb);
+        }
         let image = image::imageops::grayscale(&rgb);
         self.sequence += 1;
         self.pending = Some(Frame {

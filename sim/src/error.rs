@@ -15,9 +15,12 @@ pub enum Error {
     /// The robot description does not have what the simulator needs.
     #[error("robot model: {0}")]
     Model(String),
-    /// An error from hvs-control (URDF, kinematics).
+    /// An error from hvs-control (URDF, kinematics, the servo loop giving up).
     #[error(transparent)]
     Control(#[from] hvs_control::Error),
+    /// The renderer failed.
+    #[error(transparent)]
+    Render(#[from] crate::render::RenderError),
 }
 
 /// Result with [`Error`].

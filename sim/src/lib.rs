@@ -5,14 +5,19 @@
 //!   with wheel odometry, joint encoders and ground truth kept apart; it implements
 //!   [`hvs_control::robot::Robot`].
 //! - [`render`]: the wgpu headless renderer of the eye-in-hand camera's view.
+//! - [`Episode`]: one whole servo-and-grasp run, ground truth logged beside the loop's estimates.
 //!
 //! Rapier uses glam (f32) inside; conversions to hvs-control's nalgebra happen in `convert` only.
 
 pub use camera::SimCamera;
+pub use episode::{
+    Episode, EpisodeOptions, EpisodeResult, FilterStats, Method, Sample, StageTimes, Table1,
+};
 pub use error::{Error, Result};
 pub use scenario::Scenario;
 pub use world::SimWorld;
 
+pub mod episode;
 pub mod render;
 pub mod scenario;
 

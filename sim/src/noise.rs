@@ -12,7 +12,8 @@ impl Noise {
         Self { state: seed }
     }
 
-    fn next_u64(&mut self) -> u64 {
+    /// 64 random bits.
+    pub fn next_u64(&mut self) -> u64 {
         self.state = self.state.wrapping_add(0x9E37_79B9_7F4A_7C15);
         let mut z = self.state;
         z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
@@ -32,5 +33,35 @@ impl Noise {
         }
         let (u1, u2) = (self.uniform(), self.uniform());
         std * (-2.0 * u1.ln()).sqrt() * (std::f64::consts::TAU * u2).cos()
+    }
+}
+
+/// Gaussian image noise: a table of deviates indexed by random bits (four pixels per draw), so a
+/// 1280x720 frame costs about a millisecond. Values are rounded to whole grey levels.
+#[derive(Debug, Clone)]
+pub struct ImageNoise {
+    rng: Noise,
+    table: Vec<i16>,
+}
+
+impl ImageNoise {
+    /// Noise of standard deviation `std` grey levels, seeded.
+    pub fn new(std: f64, seed: u64) -> Self {
+        let mut rng = Noise::new(seed ^ 0x1234_5678_9ABC_DEF0);
+        let table = (0..1 << 16)
+            .map(|_| rng.gaussian(std).round().clamp(-255.0, 255.0) as i16)
+            .collect();
+        Self { rng, table }
+    }
+
+    /// Adds noise to every byte of `pixels`, saturating at 0 and 255.
+    pub fn apply(&mut self, pixels: &mut [u8]) {
+        for chunk in pixels.chunks_mut(4) {
+            let bits = self.rng.next_u64();
+            for (i, p) in chunk.iter_mut().enumerate() {
+                let n = self.table[((bits >> (16 * i)) & 0xFFFF) as usize];
+                *p = (i16::from(*p) + n).clamp(0, 255) as u8;
+            }
+        }
     }
 }

@@ -32,6 +32,30 @@ pub struct Scenario {
     pub table: TableSetup,
     /// The bottle to grasp.
     pub bottle: BottleSetup,
+    /// The servo loop's gains and limits.
+    pub servo: ServoSetup,
+}
+
+/// `[servo]`: the laws' gains (the paper's by default), the loop's limits and the grasp.
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct ServoSetup {
+    /// Control period (s).
+    pub period: f64,
+    /// HVS gains `[kappa, lambda]` (Eq. 33) (1/s).
+    pub hvs_gains: [f64; 2],
+    /// IBVS gain λ (Eq. 31) (1/s).
+    pub ibvs_gain: f64,
+    /// PBVS gain κ (Eq. 27) (1/s).
+    pub pbvs_gain: f64,
+    /// Largest base speed (m/s).
+    pub max_base_speed: f64,
+    /// Largest base turn rate (rad/s).
+    pub max_base_turn_rate: f64,
+    /// Distance of the pre-grasp pose behind the grasp pose (m); 0 servos straight to the grasp.
+    pub standoff: f64,
+    /// Simulated time after which an episode gives up (s).
+    pub timeout: f64,
 }
 
 /// `[robot]`.
@@ -92,6 +116,9 @@ pub struct NoiseSetup {
     pub encoder_std_rad: f64,
     /// Relative standard deviation of each wheel-speed reading used by odometry.
     pub wheel_speed_std: f64,
+    /// Standard deviation of the camera's grey levels (0-255): sensor noise, added to every
+    /// pixel of every frame.
+    pub image_std: f64,
 }
 
 /// `[marker]`.
@@ -158,6 +185,22 @@ impl Default for Scenario {
             marker: MarkerSetup::default(),
             table: TableSetup::default(),
             bottle: BottleSetup::default(),
+            servo: ServoSetup::default(),
+        }
+    }
+}
+
+impl Default for ServoSetup {
+    fn default() -> Self {
+        Self {
+            period: 0.1,
+            hvs_gains: [0.1, 0.1],
+            ibvs_gain: 0.2,
+            pbvs_gain: 0.2,
+            max_base_speed: 1.0,
+            max_base_turn_rate: 1.0,
+            standoff: 0.15,
+            timeout: 120.0,
         }
     }
 }
@@ -208,6 +251,7 @@ impl Default for NoiseSetup {
             seed: 1,
             encoder_std_rad: 0.0,
             wheel_speed_std: 0.0,
+            image_std: 2.0,
         }
     }
 }
@@ -224,8 +268,8 @@ impl Default for MarkerSetup {
 impl Default for TableSetup {
     fn default() -> Self {
         Self {
-            centre: [0.0, -0.22],
-            size: [0.8, 0.36, 0.50],
+            centre: [0.0, -0.20],
+            size: [0.8, 0.34, 0.55],
         }
     }
 }
@@ -349,6 +393,7 @@ impl Scenario {
         for (key, v) in [
             ("encoder_std_rad", self.noise.encoder_std_rad),
             ("wheel_speed_std", self.noise.wheel_speed_std),
+            ("image_std", self.noise.image_std),
         ] {
             if !(v.is_finite() && v >= 0.0) {
                 return fail("noise", key, format!("must be >= 0, got {v}"));
@@ -385,6 +430,28 @@ impl Scenario {
             if !positive(v) {
                 return fail("bottle", key, format!("must be > 0, got {v}"));
             }
+        }
+        let servo = &self.servo;
+        for (key, v) in [
+            ("period", servo.period),
+            ("hvs_gains", servo.hvs_gains[0]),
+            ("hvs_gains", servo.hvs_gains[1]),
+            ("ibvs_gain", servo.ibvs_gain),
+            ("pbvs_gain", servo.pbvs_gain),
+            ("max_base_speed", servo.max_base_speed),
+            ("max_base_turn_rate", servo.max_base_turn_rate),
+            ("timeout", servo.timeout),
+        ] {
+            if !positive(v) {
+                return fail("servo", key, format!("must be > 0, got {v}"));
+            }
+        }
+        if !(servo.standoff.is_finite() && servo.standoff >= 0.0) {
+            return fail(
+                "servo",
+                "standoff",
+                format!("must be >= 0, got {}", servo.standoff),
+            );
         }
         Ok(())
     }

@@ -4,18 +4,17 @@ use hvs_control::robot::{Arm, Gripper, MobileBase, Robot};
 use hvs_sim::{Scenario, SimWorld};
 use nalgebra::{Matrix6, Vector6};
 
-/// Scripted grasp: drive the open gripper around the bottle, close, lift with the arm. The bottle
-/// must rise clear of the table, held by contact and friction alone.
+/// Scripted grasp in the default scene: drive the open gripper around the bottle, close, lift with
+/// the arm. The bottle must rise clear of the table, held by contact and friction alone, and
+/// nothing of the robot may touch the table on the way.
 #[test]
 fn scripted_grasp_lifts_the_bottle() {
     let mut scenario = Scenario::default();
-    // The start configuration's level gripper (tool centre point 0.65 m high), 0.15 m back from
-    // the bottle, with the bottle gripped at mid-height on a 0.55 m table. (The default scene's
-    // lower table grips the bottle 5 cm above its centre, and there the first finger to touch
-    // tips the bottle over: a mid-height grasp configuration is still to be found.)
-    scenario.robot.base = [0.0, -1.30, std::f64::consts::FRAC_PI_2];
-    scenario.table.centre = [0.0, -0.35];
-    scenario.table.size = [0.8, 0.5, 0.55];
+    // The default scene's grasp configuration, 0.15 m back (the pre-grasp pose the servo loop
+    // reaches first): the bottle is gripped at mid-height, 0.65 m.
+    let goal = scenario.goal.base;
+    scenario.robot.base = [goal[0], goal[1] - 0.15, goal[2]];
+    scenario.robot.joints = scenario.goal.joints;
     let mut world = SimWorld::new(&scenario).unwrap();
     world.step_for(0.5);
     let bottle_y = scenario.bottle.position[1];

@@ -1,0 +1,283 @@
+//! The whole grasp, as the paper's experiment runs it: servo to a pre-grasp pose, approach,
+//! close the gripper, lift, and say whether the object is held.
+//!
+//! The paper servos straight to the grasp pose; with an exponentially converging law the last
+//! centimetres may come from any side, and the open fingers (10 mm clearance each side of the
+//! bottle here) would strike the object. So the servo loop first aims at a pre-grasp pose
+//! `standoff` back along the level approach direction ([`ServoTarget::pre_grasp`]), then at the
+//! grasp pose itself: the last move is short and straight. The same loop, law and gains serve
+//! both stages.
+//!
+//! Whether the object is held is decided as a real gripper would: after closing and after
+//! lifting, the fingers must have stopped apart (an empty gripper closes fully).
+
+use nalgebra::{Matrix6, Vector6};
+
+use crate::camera::Intrinsics;
+use crate::error::Result;
+use crate::kinematics::{ARM_DOF, BasePose, Command};
+use crate::pinv::{PseudoInverseMethod, pseudo_inverse};
+use crate::robot::{Camera, Robot};
+use crate::servo_loop::{GraspCriterion, ServoLoop, ServoTarget, StepReport, StepStatus};
+
+/// Settings of the grasp after servoing.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct GraspSettings {
+    /// Distance of the pre-grasp pose behind the grasp pose (m) (default: 0.15; 0 servos
+    /// straight to the grasp pose).
+    pub standoff_m: f64,
+    /// How long the gripper is given to close (s) (default: 1.5).
+    pub close_secs: f64,
+    /// How high the arm lifts the object (m) (default: 0.05).
+    pub lift_m: f64,
+    /// Lifting speed (m/s) (default: 0.04).
+    pub lift_speed: f64,
+    /// Pause after lifting before the final check (s) (default: 0.5).
+    pub settle_secs: f64,
+    /// Smallest finger opening that means something is between the fingers (m) (default: 0.005).
+    pub min_opening_m: f64,
+    /// When the pre-grasp pose counts as reached: a way point, looser than the grasp pose's
+    /// criterion (default: 2 cm, 0.05 rad, 15 px); the approach removes what is left.
+    pub pre_grasp: GraspCriterion,
+}
+
+impl Default for GraspSettings {
+    fn default() -> Self {
+        Self {
+            standoff_m: 0.15,
+            close_secs: 1.5,
+            lift_m: 0.05,
+            lift_speed: 0.04,
+            settle_secs: 0.5,
+            min_opening_m: 0.005,
+            pre_grasp: GraspCriterion {
+                position_m: 0.02,
+                rotation_rad: 0.05,
+                pixel_rms: 15.0,
+            },
+        }
+    }
+}
+
+/// What the task is doing.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Phase {
+    /// Servoing to the pre-grasp pose.
+    PreGrasp,
+    /// Servoing from the pre-grasp pose to the grasp pose.
+    Approach,
+    /// Closing the gripper (since the robot-clock time, s).
+    Closing {
+        /// When closing began (s).
+        since_secs: f64,
+    },
+    /// Lifting with the arm (since the robot-clock time, s).
+    Lifting {
+        /// When lifting began (s).
+        since_secs: f64,
+    },
+    /// Finished.
+    Done(GraspOutcome),
+}
+
+impl Phase {
+    /// A short name, for logs.
+    pub fn name(&self) -> &'static str {
+        match self {
+            Self::PreGrasp => "pre-grasp",
+            Self::Approach => "approach",
+            Self::Closing { .. } => "closing",
+            Self::Lifting { .. } => "lifting",
+            Self::Done(_) => "done",
+        }
+    }
+
+    /// Whether the loop is still servoing.
+    pub fn is_servoing(&self) -> bool {
+        matches!(self, Self::PreGrasp | Self::Approach)
+    }
+}
+
+/// How the grasp ended.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct GraspOutcome {
+    /// The fingers stayed apart after lifting: the object is held.
+    pub holding: bool,
+    /// Finger opening after closing (m).
+    pub opening_after_close_m: f64,
+    /// Finger opening after lifting (m).
+    pub opening_after_lift_m: f64,
+}
+
+/// One period of the task.
+#[derive(Debug, Clone, PartialEq)]
+pub struct TaskStep {
+    /// The phase this period ran in.
+    pub phase: Phase,
+    /// The servo loop's report, while servoing.
+    pub servo: Option<StepReport>,
+    /// The command sent.
+    pub command: Command,
+}
+
+/// Servo, approach, close, lift: one period at a time.
+#[derive(Debug, Clone)]
+pub struct GraspTask {
+    servo: ServoLoop,
+    grasp_criterion: GraspCriterion,
+    grasp_target: ServoTarget,
+    settings: GraspSettings,
+    phase: Phase,
+    base: Option<BasePose>,
+    opening_after_close: f64,
+    grasp_pose_reached_secs: Option<f64>,
+}
+
+impl GraspTask {
+    /// A task that servos with `servo` (aimed at the grasp pose) and then grasps; `k` are the
+    /// camera's intrinsics (for the pre-grasp view).
+    pub fn new(mut servo: ServoLoop, settings: GraspSettings, k: &Intrinsics) -> Self {
+        let grasp_target = servo.target().clone();
+        let grasp_criterion = servo.config().grasp;
+        let phase = if settings.standoff_m > 0.0 {
+            let pre = grasp_target.pre_grasp(
+                settings.standoff_m,
+                &servo.model().camera_from_gripper(),
+                servo.marker(),
+                k,
+            );
+            servo.set_target(pre);
+            servo.set_criterion(settings.pre_grasp);
+            Phase::PreGrasp
+        } else {
+            Phase::Approach
+        };
+        Self {
+            servo,
+            grasp_criterion,
+            grasp_target,
+            settings,
+            phase,
+            base: None,
+            opening_after_close: 0.0,
+            grasp_pose_reached_secs: None,
+        }
+    }
+
+    /// The phase the next period runs in.
+    pub fn phase(&self) -> Phase {
+        self.phase
+    }
+
+    /// The servo loop (its target is the current stage's).
+    pub fn servo(&self) -> &ServoLoop {
+        &self.servo
+    }
+
+    /// The grasp target.
+    pub fn grasp_target(&self) -> &ServoTarget {
+        &self.grasp_target
+    }
+
+    /// When the grasp pose was reached (robot clock, s).
+    pub fn grasp_pose_reached_secs(&self) -> Option<f64> {
+        self.grasp_pose_reached_secs
+    }
+
+    /// One control period. Errors are the robot's or camera's, or the servo loop giving up
+    /// (marker lost for too long).
+    pub fn step(&mut self, robot: &mut dyn Robot, camera: &mut dyn Camera) -> Result<TaskStep> {
+        let phase = self.phase;
+        let now = robot.joint_state()?.stamp_secs;
+        match phase {
+            Phase::PreGrasp | Phase::Approach => {
+                let report = self.servo.step(robot, camera)?;
+                if report.base.is_some() {
+                    self.base = report.base;
+                }
+                if report.status == StepStatus::Converged {
+                    if phase == Phase::PreGrasp {
+                        self.servo.set_target(self.grasp_target.clone());
+                        self.servo.set_criterion(self.grasp_criterion);
+                        self.phase = Phase::Approach;
+                    } else {
+                        self.grasp_pose_reached_secs = Some(now);
+                        robot.command_gripper(true)?;
+                        self.phase = Phase::Closing { since_secs: now };
+                    }
+                }
+                let command = report.command;
+                Ok(TaskStep {
+                    phase,
+                    servo: Some(report),
+                    command,
+                })
+            }
+            Phase::Closing { since_secs } => {
+                robot.stop()?;
+                if now - since_secs >= self.settings.close_secs {
+                    self.opening_after_close = robot.gripper_state()?.opening_m;
+                    self.phase = if self.opening_after_close < self.settings.min_opening_m {
+                        Phase::Done(GraspOutcome {
+                            holding: false,
+                            opening_after_close_m: self.opening_after_close,
+                            opening_after_lift_m: self.opening_after_close,
+                        })
+                    } else {
+                        Phase::Lifting { since_secs: now }
+                    };
+                }
+                Ok(self.idle(phase))
+            }
+            Phase::Lifting { since_secs } => {
+                let lift_secs = self.settings.lift_m / self.settings.lift_speed;
+                if now - since_secs < lift_secs {
+                    let command = self.lift_command(robot)?;
+                    robot.command(&command)?;
+                    return Ok(TaskStep {
+                        phase,
+                        servo: None,
+                        command,
+                    });
+                }
+                robot.stop()?;
+                if now - since_secs >= lift_secs + self.settings.settle_secs {
+                    let opening = robot.gripper_state()?.opening_m;
+                    self.phase = Phase::Done(GraspOutcome {
+                        holding: opening >= self.settings.min_opening_m,
+                        opening_after_close_m: self.opening_after_close,
+                        opening_after_lift_m: opening,
+                    });
+                }
+                Ok(self.idle(phase))
+            }
+            Phase::Done(_) => {
+                robot.stop()?;
+                Ok(self.idle(phase))
+            }
+        }
+    }
+
+    fn idle(&self, phase: Phase) -> TaskStep {
+        TaskStep {
+            phase,
+            servo: None,
+            command: Command::zeros(),
+        }
+    }
+
+    /// Arm joint rates that move the gripper straight up at the lifting speed, the base still:
+    /// the arm's six columns of the global Jacobian (Eq. 17) inverted.
+    fn lift_command(&self, robot: &dyn Robot) -> Result<Command> {
+        let q = robot.joint_state()?.positions;
+        let base = self.base.unwrap_or_default();
+        let j = self.servo.model().kinematics(&base, &q).global_jacobian;
+        let arm = Matrix6::from_fn(|r, c| j[(r, c)]);
+        let rates = pseudo_inverse(&arm, PseudoInverseMethod::default()).matrix
+            * Vector6::new(0.0, 0.0, self.settings.lift_speed, 0.0, 0.0, 0.0);
+        let mut command = Command::zeros();
+        command.fixed_rows_mut::<ARM_DOF>(0).copy_from(&rates);
+        let limits = &self.servo.config().limits;
+        Ok(crate::saturation::saturate(&command, limits)?.0)
+    }
+}

@@ -1,0 +1,513 @@
+//! One episode of the paper's experiment: the servo-and-grasp task of hvs-control driving the
+//! simulated robot through its rendered camera, with ground truth logged beside the loop's
+//! estimates (the loop never sees it) and the wall-clock time split by stage.
+
+use std::time::Instant;
+
+use hvs_control::gain::Gain;
+use hvs_control::grasp::{GraspSettings, GraspTask, Phase};
+use hvs_control::ibvs::Ibvs;
+use hvs_control::kinematics::{BasePose, Command};
+use hvs_control::law::ServoLaw;
+use hvs_control::pbvs::Pbvs;
+use hvs_control::saturation::VelocityLimits;
+use hvs_control::servo_loop::{ServoConfig, ServoLoop, ServoTarget, StepStatus};
+use hvs_control::vision::MarkerModel;
+use nalgebra::{Isometry3, Vector2, Vector3};
+use serde::Serialize;
+
+use crate::camera::SimCamera;
+use crate::error::Result;
+use crate::scenario::Scenario;
+use crate::world::SimWorld;
+
+/// The three laws the paper compares.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+pub enum Method {
+    /// Image-based (Eq. 31).
+    Ibvs,
+    /// Position-based (Eq. 27).
+    Pbvs,
+    /// The hybrid law (Eq. 33).
+    Hvs,
+}
+
+impl Method {
+    /// All three, in the paper's Table 1 order.
+    pub const ALL: [Self; 3] = [Self::Ibvs, Self::Pbvs, Self::Hvs];
+
+    /// The lower-case name (`ibvs`, `pbvs`, `hvs`).
+    pub fn name(self) -> &'static str {
+        match self {
+            Self::Ibvs => "ibvs",
+            Self::Pbvs => "pbvs",
+            Self::Hvs => "hvs",
+        }
+    }
+
+    /// The law with the scenario's gains (the paper's by default).
+    pub fn law(self, scenario: &Scenario) -> ServoLaw {
+        let s = &scenario.servo;
+        let ibvs = |g| Ibvs {
+            gain: Gain::Constant(g),
+            ..Ibvs::default()
+        };
+        let pbvs = |g| Pbvs {
+            gain: Gain::Constant(g),
+            ..Pbvs::default()
+        };
+        match self {
+            Self::Ibvs => ServoLaw::Ibvs(ibvs(s.ibvs_gain)),
+            Self::Pbvs => ServoLaw::Pbvs(pbvs(s.pbvs_gain)),
+            Self::Hvs => ServoLaw::Hybrid {
+                pbvs: pbvs(s.hvs_gains[0]),
+                ibvs: ibvs(s.hvs_gains[1]),
+            },
+        }
+    }
+}
+
+impl std::fmt::Display for Method {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(self.name())
+    }
+}
+
+/// How to run an episode.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct EpisodeOptions {
+    /// The law.
+    pub method: Method,
+    /// Filter the gripper pose with the Kalman filter (the paper does).
+    pub kalman: bool,
+}
+
+impl EpisodeOptions {
+    /// The paper's set-up for `method`.
+    pub fn new(method: Method) -> Self {
+        Self {
+            method,
+            kalman: true,
+        }
+    }
+}
+
+/// Wall-clock seconds spent in each stage.
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct StageTimes {
+    /// Rapier steps.
+    pub physics: f64,
+    /// Rendering and reading back the camera frames.
+    pub render: f64,
+    /// Marker detection.
+    pub detect: f64,
+    /// Planar pose.
+    pub pose: f64,
+    /// Frame chain, filter, law, J⁺, saturation, the grasp task.
+    pub control: f64,
+}
+
+impl StageTimes {
+    /// The sum.
+    pub fn total(&self) -> f64 {
+        self.physics + self.render + self.detect + self.pose + self.control
+    }
+}
+
+/// One control period, as logged.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Sample {
+    /// Simulated time at the start of the period (s).
+    pub t: f64,
+    /// The task's phase in this period.
+    pub phase: Phase,
+    /// Ground truth: the base's planar pose.
+    pub base: BasePose,
+    /// Ground truth: the base's forward speed (m/s).
+    pub base_speed: f64,
+    /// Ground truth: the gripper pose.
+    pub gripper: Isometry3<f64>,
+    /// The loop's Kalman-filtered gripper pose (camera-only without the filter).
+    pub estimated_gripper: Option<Isometry3<f64>>,
+    /// The loop's camera-only gripper pose (Eq. 51).
+    pub raw_gripper: Option<Isometry3<f64>>,
+    /// The command sent, `(θ̇1..θ̇6, ω, v)`.
+    pub command: Command,
+    /// Detected marker points (px).
+    pub points: Option<[Vector2<f64>; 4]>,
+    /// Desired marker points of the current stage's target (px).
+    pub desired: [Vector2<f64>; 4],
+    /// The loop's position error |e_t| (m), NaN when not servoing.
+    pub pos_error: f64,
+    /// The loop's rotation error θ (rad), NaN when not servoing.
+    pub rot_error: f64,
+    /// RMS image error of the four points (px), NaN when not servoing.
+    pub pixel_error: f64,
+    /// The Lyapunov function of Eq. (36), NaN when not servoing.
+    pub lyapunov: f64,
+    /// Ground truth: distance of the gripper to the grasp pose (m).
+    pub true_distance: f64,
+    /// Whether the marker was detected this period.
+    pub marker_visible: bool,
+}
+
+/// The whole episode.
+#[derive(Debug, Clone, PartialEq)]
+pub struct EpisodeResult {
+    /// The law.
+    pub method: Method,
+    /// Every control period.
+    pub samples: Vec<Sample>,
+    /// The grasp pose was reached (the documented criterion).
+    pub converged: bool,
+    /// Ground truth: the bottle was lifted clear of the table and is in the fingers.
+    pub grasped: bool,
+    /// The gripper reports something held after lifting (what a real robot would know).
+    pub gripper_holding: bool,
+    /// Simulated time until the pre-grasp pose was reached (s).
+    pub pre_grasp_secs: Option<f64>,
+    /// Simulated time until the grasp pose was reached (s).
+    pub grasp_pose_secs: Option<f64>,
+    /// Control periods until the grasp pose was reached (or all of them).
+    pub iterations: usize,
+    /// Why the episode ended early, if it did.
+    pub failure: Option<String>,
+    /// Wall-clock time by stage.
+    pub timing: StageTimes,
+    /// Wall-clock time of the whole episode (s).
+    pub wall_secs: f64,
+}
+
+/// A running episode.
+pub struct Episode {
+    world: SimWorld,
+    camera: SimCamera,
+    task: GraspTask,
+    options: EpisodeOptions,
+    period: f64,
+    next_frame: f64,
+    timing: StageTimes,
+    samples: Vec<Sample>,
+    pre_grasp_secs: Option<f64>,
+    failure: Option<String>,
+    started: Instant,
+}
+
+impl std::fmt::Debug for Episode {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("Episode")
+            .field("options", &self.options)
+            .field("t", &self.world.time_secs())
+            .field("phase", &self.task.phase())
+            .finish_non_exhaustive()
+    }
+}
+
+impl Episode {
+    /// Builds the world, the camera and the task of `scenario`.
+    pub fn new(scenario: &Scenario, options: EpisodeOptions) -> Result<Self> {
+        let world = SimWorld::new(scenario)?;
+        let camera = SimCamera::new(&world)?;
+        let model = world.model().clone();
+        let marker = MarkerModel::default();
+        let k = scenario.intrinsics();
+        let target = ServoTarget::from_configuration(
+            &model,
+            &marker,
+            &scenario.world_from_marker(),
+            &scenario.goal_base(),
+            &scenario.goal_joints(),
+            &k,
+        );
+        let s = &scenario.servo;
+        let limits = VelocityLimits::from_arm(model.arm(), s.max_base_turn_rate, s.max_base_speed)?;
+        let mut config = ServoConfig::paper(limits);
+        config.law = options.method.law(scenario);
+        config.period_secs = s.period;
+        if !options.kalman {
+            config.kalman = None;
+        }
+        let servo = ServoLoop::new(config, model, marker, target);
+        let grasp = GraspSettings {
+            standoff_m: s.standoff,
+            ..GraspSettings::default()
+        };
+        let task = GraspTask::new(servo, grasp, &k);
+        Ok(Self {
+            world,
+            camera,
+            task,
+            options,
+            period: s.period,
+            next_frame: 0.0,
+            timing: StageTimes::default(),
+            samples: Vec::new(),
+            pre_grasp_secs: None,
+            failure: None,
+            started: Instant::now(),
+        })
+    }
+
+    /// The simulated world (ground truth).
+    pub fn world(&self) -> &SimWorld {
+        &self.world
+    }
+
+    /// The camera (its last colour frame, for saving).
+    pub fn camera(&self) -> &SimCamera {
+        &self.camera
+    }
+
+    /// The task.
+    pub fn task(&self) -> &GraspTask {
+        &self.task
+    }
+
+    /// The samples so far.
+    pub fn samples(&self) -> &[Sample] {
+        &self.samples
+    }
+
+    /// Whether the episode is over (grasp finished, failed, or timed out).
+    pub fn is_finished(&self) -> bool {
+        matches!(self.task.phase(), Phase::Done(_))
+            || self.failure.is_some()
+            || self.world.time_secs() >= self.world.scenario().servo.timeout
+    }
+
+    /// Runs one control period: a frame when one is due, the task, then the physics until the
+    /// next period. Returns whether a new frame was rendered. Does nothing once finished.
+    pub fn step(&mut self) -> Result<bool> {
+        if self.is_finished() {
+            return Ok(false);
+        }
+        let t = self.world.time_secs();
+        let clock = Instant::now();
+        let rendered = t + 1e-9 >= self.next_frame;
+        if rendered {
+            self.camera.capture(&self.world)?;
+            self.next_frame += 1.0 / self.world.scenario().camera.rate_hz;
+        }
+        self.timing.render += clock.elapsed().as_secs_f64();
+
+        let desired = self.task.servo().target().desired.pixels;
+        let clock = Instant::now();
+        let step = match self.task.step(&mut self.world, &mut self.camera) {
+            Ok(step) => step,
+            Err(hvs_control::Error::MarkerLost { reason, secs }) => {
+                self.failure = Some(format!(
+                    "marker not seen for {secs:.1} s (last reason: {reason})"
+                ));
+                return Ok(rendered);
+            }
+            Err(e) => return Err(e.into()),
+        };
+        let mut control = clock.elapsed().as_secs_f64();
+        if let Some(report) = &step.servo {
+            self.timing.detect += report.timing.detect_secs;
+            self.timing.pose += report.timing.pose_secs;
+            control -= report.timing.detect_secs + report.timing.pose_secs;
+            if step.phase == Phase::PreGrasp && self.task.phase() == Phase::Approach {
+                self.pre_grasp_secs = Some(t);
+            }
+        }
+        self.timing.control += control;
+        self.samples.push(self.sample(t, &step, desired));
+
+        let clock = Instant::now();
+        self.world.step_for(self.period);
+        self.timing.physics += clock.elapsed().as_secs_f64();
+        Ok(rendered)
+    }
+
+    fn sample(
+        &self,
+        t: f64,
+        step: &hvs_control::grasp::TaskStep,
+        desired: [Vector2<f64>; 4],
+    ) -> Sample {
+        let gripper = self
+            .world
+            .true_world_from_gripper()
+            .unwrap_or_else(Isometry3::identity);
+        let goal = &self.task.grasp_target().world_from_goal;
+        let report = step.servo.as_ref();
+        let law = report.and_then(|r| r.law.as_ref());
+        let nan = f64::NAN;
+        Sample {
+            t,
+            phase: step.phase,
+            base: self.world.true_base_pose(),
+            base_speed: self.world.true_base_velocity().0,
+            gripper,
+            estimated_gripper: report.and_then(|r| r.estimated_gripper),
+            raw_gripper: report.and_then(|r| r.raw_gripper),
+            command: step.command,
+            points: report.and_then(|r| r.points),
+            desired,
+            pos_error: law.map_or(nan, |l| l.pose_error.fixed_rows::<3>(0).norm()),
+            rot_error: law.map_or(nan, |l| l.pose_error.fixed_rows::<3>(3).norm()),
+            pixel_error: law.map_or(nan, |l| (l.image_error.norm_squared() / 4.0).sqrt()),
+            lyapunov: law.map_or(nan, hvs_control::law::LawOutput::lyapunov),
+            true_distance: (gripper.translation.vector - goal.translation.vector).norm(),
+            marker_visible: report
+                .is_some_and(|r| !matches!(r.status, StepStatus::MarkerLost { .. })),
+        }
+    }
+
+    /// Runs to the end, calling `observe` after every period (progress, frame saving).
+    pub fn run(mut self, mut observe: impl FnMut(&Self, bool)) -> Result<EpisodeResult> {
+        while !self.is_finished() {
+            let rendered = self.step()?;
+            observe(&self, rendered);
+        }
+        Ok(self.finish())
+    }
+
+    /// Ends the episode and sums it up.
+    pub fn finish(mut self) -> EpisodeResult {
+        let outcome = match self.task.phase() {
+            Phase::Done(outcome) => Some(outcome),
+            _ => None,
+        };
+        if self.failure.is_none() && outcome.is_none() {
+            self.failure = Some(format!(
+                "timed out after {:.1} s in phase {}",
+                self.world.time_secs(),
+                self.task.phase().name()
+            ));
+        }
+        let grasp_pose_secs = self.task.grasp_pose_reached_secs();
+        let iterations = grasp_pose_secs.map_or(self.samples.len(), |t| {
+            self.samples.iter().take_while(|s| s.t < t - 1e-9).count() + 1
+        });
+        let tcp = self.world.true_world_from_gripper();
+        let bottle = self.world.bottle_pose().translation.vector;
+        let grasped = outcome.is_some()
+            && self.world.bottle_clearance() > 0.02
+            && tcp.is_some_and(|g| (g.translation.vector - bottle).norm() < 0.03);
+        EpisodeResult {
+            method: self.options.method,
+            samples: self.samples,
+            converged: grasp_pose_secs.is_some(),
+            grasped,
+            gripper_holding: outcome.is_some_and(|o| o.holding),
+            pre_grasp_secs: self.pre_grasp_secs,
+            grasp_pose_secs,
+            iterations,
+            failure: self.failure,
+            timing: self.timing,
+            wall_secs: self.started.elapsed().as_secs_f64(),
+        }
+    }
+}
+
+/// The paper's Table 1 figures of one episode, over the servoing (start to grasp pose).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct Table1 {
+    /// Straight-line distance from the base's start to its end (m).
+    pub base_displacement_m: f64,
+    /// Length of the base's path (m).
+    pub base_distance_m: f64,
+    /// Distance / displacement of the base.
+    pub base_path_ratio: f64,
+    /// Straight-line distance from the gripper's start to its end (m).
+    pub gripper_displacement_m: f64,
+    /// Length of the gripper's path (m).
+    pub gripper_distance_m: f64,
+    /// Distance / displacement of the gripper.
+    pub gripper_path_ratio: f64,
+    /// Time until the grasp pose was reached (s); `None` if it was not.
+    pub time_s: Option<f64>,
+    /// Peak forward speed of the base, ground truth (m/s).
+    pub max_base_speed_mps: f64,
+}
+
+/// How the Kalman filter changed the gripper position estimate, against ground truth.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct FilterStats {
+    /// Periods compared (those with both estimates).
+    pub samples: usize,
+    /// RMS error of the camera-only gripper position (m).
+    pub raw_rms_error_m: f64,
+    /// RMS error of the filtered gripper position (m).
+    pub filtered_rms_error_m: f64,
+    /// RMS change of the camera-only position error from one period to the next (m): the
+    /// estimate's jitter (a constant bias does not count).
+    pub raw_jitter_m: f64,
+    /// The same for the filtered position (m).
+    pub filtered_jitter_m: f64,
+}
+
+fn path_length(points: &[Vector3<f64>]) -> f64 {
+    points.windows(2).map(|w| (w[1] - w[0]).norm()).sum()
+}
+
+impl EpisodeResult {
+    /// The samples of the servoing, up to the one where the grasp pose was reached.
+    pub fn servo_samples(&self) -> &[Sample] {
+        let n = self
+            .samples
+            .iter()
+            .position(|s| !s.phase.is_servoing())
+            .unwrap_or(self.samples.len());
+        &self.samples[..n]
+    }
+
+    /// Table 1's figures.
+    pub fn table1(&self) -> Table1 {
+        let servo = self.servo_samples();
+        let base: Vec<Vector3<f64>> = servo
+            .iter()
+            .map(|s| Vector3::new(s.base.x, s.base.y, 0.0))
+            .collect();
+        let gripper: Vec<Vector3<f64>> =
+            servo.iter().map(|s| s.gripper.translation.vector).collect();
+        let displacement = |p: &[Vector3<f64>]| match (p.first(), p.last()) {
+            (Some(a), Some(b)) => (b - a).norm(),
+            _ => 0.0,
+        };
+        let (bd, bl) = (displacement(&base), path_length(&base));
+        let (gd, gl) = (displacement(&gripper), path_length(&gripper));
+        Table1 {
+            base_displacement_m: bd,
+            base_distance_m: bl,
+            base_path_ratio: bl / bd,
+            gripper_displacement_m: gd,
+            gripper_distance_m: gl,
+            gripper_path_ratio: gl / gd,
+            time_s: self.grasp_pose_secs,
+            max_base_speed_mps: servo.iter().map(|s| s.base_speed.abs()).fold(0.0, f64::max),
+        }
+    }
+
+    /// The Kalman filter's effect on the gripper position estimate.
+    pub fn filter_stats(&self) -> FilterStats {
+        let errors: Vec<(Vector3<f64>, Vector3<f64>)> = self
+            .samples
+            .iter()
+            .filter_map(|s| {
+                let truth = s.gripper.translation.vector;
+                Some((
+                    s.raw_gripper?.translation.vector - truth,
+                    s.estimated_gripper?.translation.vector - truth,
+                ))
+            })
+            .collect();
+        let rms = |v: &mut dyn Iterator<Item = f64>| {
+            let (sum, n) = v.fold((0.0, 0usize), |(s, n), x| (s + x * x, n + 1));
+            if n == 0 {
+                f64::NAN
+            } else {
+                (sum / n as f64).sqrt()
+            }
+        };
+        FilterStats {
+            samples: errors.len(),
+            raw_rms_error_m: rms(&mut errors.iter().map(|e| e.0.norm())),
+            filtered_rms_error_m: rms(&mut errors.iter().map(|e| e.1.norm())),
+            raw_jitter_m: rms(&mut errors.windows(2).map(|w| (w[1].0 - w[0].0).norm())),
+            filtered_jitter_m: rms(&mut errors.windows(2).map(|w| (w[1].1 - w[0].1).norm())),
+        }
+    }
+}

@@ -1,0 +1,113 @@
+//! End to end on the simulator, each of the paper's three laws: rendered frames → detector →
+//! planar pose → Kalman filter → law → global Jacobian → Rapier robot, from the paper's start
+//! (about 3 m from the marker) to a grasp of the bottle, lifted clear of the table.
+#![allow(missing_docs, clippy::unwrap_used)]
+
+use hvs_control::grasp::Phase;
+use hvs_sim::{Episode, EpisodeOptions, EpisodeResult, Method, Scenario};
+
+fn run(method: Method) -> EpisodeResult {
+    Episode::new(&Scenario::default(), EpisodeOptions::new(method))
+        .unwrap()
+        .run(|_, _| {})
+        .unwrap()
+}
+
+fn check_grasp(r: &EpisodeResult) {
+    let t = r.table1();
+    eprintln!(
+        "{}: grasp pose after {:?} s ({} periods), pre-grasp {:?} s; base path {:.3} m / {:.3} m = {:.4}, gripper {:.3} / {:.3} = {:.4}, peak base speed {:.2} m/s; failure {:?}",
+        r.method,
+        t.time_s,
+        r.iterations,
+        r.pre_grasp_secs,
+        t.base_distance_m,
+        t.base_displacement_m,
+        t.base_path_ratio,
+        t.gripper_distance_m,
+        t.gripper_displacement_m,
+        t.gripper_path_ratio,
+        t.max_base_speed_mps,
+        r.failure
+    );
+    assert!(
+        r.converged,
+        "{}: did not converge: {:?}",
+        r.method, r.failure
+    );
+    assert!(r.grasped, "{}: the bottle was not lifted", r.method);
+    assert!(r.gripper_holding, "{}: the gripper reports empty", r.method);
+    let last = r.servo_samples().last().unwrap();
+    assert!(
+        last.true_distance < 0.02,
+        "{}: true gripper error {} m at the grasp pose",
+        r.method,
+        last.true_distance
+    );
+    let lost = r
+        .samples
+        .iter()
+        .filter(|s| s.phase.is_servoing() && !s.marker_visible);
+    assert_eq!(lost.count(), 0, "{}: the marker left the view", r.method);
+}
+
+/// Eq. (36): V = ½(e_pᵀe_p + e_iᵀe_i) must fall along each servo stage once the transient
+/// (the first `transient` seconds of the stage, while the base accelerates) is over. Image noise
+/// (2 grey levels) makes V fluctuate by a small absolute amount near convergence.
+fn worst_lyapunov_rise(r: &EpisodeResult, transient: f64) -> (f64, usize) {
+    let mut worst = 0.0f64;
+    let mut checked = 0;
+    for stage in [Phase::PreGrasp, Phase::Approach] {
+        let v: Vec<(f64, f64)> = r
+            .samples
+            .iter()
+            .filter(|s| s.phase == stage && s.lyapunov.is_finite())
+            .map(|s| (s.t, s.lyapunov))
+            .collect();
+        let Some(&(t0, _)) = v.first() else { continue };
+        for w in v.windows(2).filter(|w| w[0].0 >= t0 + transient) {
+            worst = worst.max(w[1].1 - w[0].1);
+            checked += 1;
+        }
+    }
+    (worst, checked)
+}
+
+#[test]
+fn hvs_grasps_the_bottle_its_lyapunov_function_falls_and_the_filter_smooths() {
+    let r = run(Method::Hvs);
+    check_grasp(&r);
+    let (rise, checked) = worst_lyapunov_rise(&r, 1.0);
+    let v0 = r.samples[0].lyapunov;
+    eprintln!(
+        "HVS: V(0) = {v0:.1}, worst rise between periods after the transient {rise:.3e} over {checked} steps"
+    );
+    assert!(checked > 200);
+    assert!(rise < 1e-3 * v0, "V rose by {rise} (V(0) = {v0})");
+    // The Kalman filter against the camera alone: the frame-to-frame jitter of the position
+    // error (ground truth subtracted).
+    let f = r.filter_stats();
+    eprintln!("Kalman: {f:?}");
+    assert!(f.samples > 300);
+    assert!(
+        f.filtered_jitter_m < 0.6 * f.raw_jitter_m,
+        "the filter did not smooth: {f:?}"
+    );
+}
+
+#[test]
+fn ibvs_and_pbvs_grasp_the_bottle_and_order_their_paths_as_the_paper() {
+    let (ibvs, pbvs) = std::thread::scope(|s| {
+        let i = s.spawn(|| run(Method::Ibvs));
+        let p = s.spawn(|| run(Method::Pbvs));
+        (i.join().unwrap(), p.join().unwrap())
+    });
+    check_grasp(&ibvs);
+    check_grasp(&pbvs);
+    let (i, p) = (ibvs.table1(), pbvs.table1());
+    // Table 1: IBVS's paths are the most tortuous, PBVS's the straightest; IBVS's base is the
+    // fastest, PBVS's the slowest.
+    assert!(i.base_path_ratio > p.base_path_ratio);
+    assert!(i.gripper_path_ratio > p.gripper_path_ratio);
+    assert!(i.max_base_speed_mps > p.max_base_speed_mps);
+}
