@@ -355,7 +355,8 @@ pub fn velocities(path: &Path, e: &EpisodeResult) -> anyhow::Result<()> {
     })
 }
 
-/// Fig. 6: distance of the gripper to the grasp pose against time, one line per episode.
+/// Fig. 6: distance of the gripper to the grasp pose against time while servoing (the plateau
+/// is the pre-grasp way point, 0.15 m back), one line per episode.
 pub fn distance(path: &Path, episodes: &[&EpisodeResult]) -> anyhow::Result<()> {
     save_png(path, (1100, 600), |root| {
         let series: Vec<Series> = episodes
@@ -364,13 +365,16 @@ pub fn distance(path: &Path, episodes: &[&EpisodeResult]) -> anyhow::Result<()> 
                 Series::new(
                     format!("{} (ground truth)", e.method),
                     method_color(e.method),
-                    e.samples.iter().map(|s| (s.t, s.true_distance)).collect(),
+                    e.servo_samples()
+                        .iter()
+                        .map(|s| (s.t, s.true_distance))
+                        .collect(),
                 )
             })
             .collect();
         line_chart(
             root,
-            "Fig. 6: gripper-to-grasp-pose distance",
+            "Fig. 6: gripper-to-grasp-pose distance (plateau: the pre-grasp way point)",
             "time (s)",
             "distance (m)",
             &series,

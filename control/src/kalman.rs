@@ -34,7 +34,10 @@ pub struct PoseKalmanFilter {
 pub struct KalmanSettings {
     /// Covariance of the first estimate, (m², rad²) (default: diag(1e-2 ×3, 1e-2 ×3)).
     pub initial_covariance: Matrix6<f64>,
-    /// Q: covariance the prediction adds per second of motion (default: diag(1e-4 ×3, 1e-4 ×3)).
+    /// Q: covariance the prediction adds per second of motion (default: diag(1e-3 ×3, 1e-3 ×3),
+    /// chosen on the paper episode: with 1e-4 the filtered gripper position lagged, 1.4 mm RMS
+    /// error against 0.7 mm camera-only; with 1e-3 it is 0.65 mm with half the jitter; with 1e-2
+    /// the jitter is back to 0.7 of the camera's).
     pub process_noise_per_sec: Matrix6<f64>,
     /// R: covariance of a camera-derived pose (default: diag(4e-4 ×3, 1e-3 ×3)).
     pub measurement_noise: Matrix6<f64>,
@@ -44,7 +47,7 @@ impl Default for KalmanSettings {
     fn default() -> Self {
         Self {
             initial_covariance: Matrix6::from_diagonal(&Vector6::repeat(1e-2)),
-            process_noise_per_sec: Matrix6::from_diagonal(&Vector6::repeat(1e-4)),
+            process_noise_per_sec: Matrix6::from_diagonal(&Vector6::repeat(1e-3)),
             measurement_noise: Matrix6::from_diagonal(&Vector6::new(
                 4e-4, 4e-4, 4e-4, 1e-3, 1e-3, 1e-3,
             )),

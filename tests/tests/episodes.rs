@@ -93,6 +93,10 @@ fn hvs_grasps_the_bottle_its_lyapunov_function_falls_and_the_filter_smooths() {
         f.filtered_jitter_m < 0.6 * f.raw_jitter_m,
         "the filter did not smooth: {f:?}"
     );
+    assert!(
+        f.filtered_rms_error_m < f.raw_rms_error_m,
+        "the filter's lag costs more than its smoothing gains: {f:?}"
+    );
 }
 
 #[test]
