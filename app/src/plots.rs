@@ -8,6 +8,7 @@ use std::sync::Once;
 use anyhow::{Context, anyhow};
 use hvs_sim::{EpisodeResult, Scenario};
 use plotters::coord::Shift;
+use plotters::coord::types::RangedCoordf64;
 use plotters::prelude::*;
 
 const FONT: &str = "sans-serif";
@@ -66,6 +67,50 @@ fn save_png(
         .with_context(|| format!("cannot write {}", path.display()))
 }
 
+type Chart<'a, 'b> =
+    ChartContext<'a, BitMapBackend<'b>, Cartesian2d<RangedCoordf64, RangedCoordf64>>;
+
+/// A chart with its title, axis labels (with units) and a light grid.
+fn chart<'a, 'b>(
+    area: &'a DrawingArea<BitMapBackend<'b>, Shift>,
+    title: &str,
+    (x_label, x): (&str, std::ops::Range<f64>),
+    (y_label, y): (&str, std::ops::Range<f64>),
+) -> anyhow::Result<Chart<'a, 'b>> {
+    let mut chart = ChartBuilder::on(area)
+        .caption(title, (FONT, 22))
+        .margin(14)
+        .x_label_area_size(42)
+        .y_label_area_size(70)
+        .build_cartesian_2d(x, y)
+        .map_err(plot_err)?;
+    chart
+        .configure_mesh()
+        .x_desc(x_label)
+        .y_desc(y_label)
+        .label_style((FONT, 14))
+        .axis_desc_style((FONT, 16))
+        .light_line_style(RGBColor(235, 235, 235))
+        .draw()
+        .map_err(plot_err)?;
+    Ok(chart)
+}
+
+/// The legend box.
+fn legend<'a, 'b: 'a>(
+    chart: &mut Chart<'a, 'b>,
+    position: SeriesLabelPosition,
+) -> anyhow::Result<()> {
+    chart
+        .configure_series_labels()
+        .label_font((FONT, 14))
+        .background_style(WHITE.mix(0.85))
+        .border_style(BLACK)
+        .position(position)
+        .draw()
+        .map_err(plot_err)
+}
+
 /// A named polyline.
 pub struct Series {
     /// Legend text.
@@ -117,22 +162,7 @@ fn line_chart(
 ) -> anyhow::Result<()> {
     let (x0, x1) = finite_range(series.iter().flat_map(|s| s.points.iter().map(|p| p.0)));
     let (y0, y1) = finite_range(series.iter().flat_map(|s| s.points.iter().map(|p| p.1)));
-    let mut chart = ChartBuilder::on(area)
-        .caption(title, (FONT, 22))
-        .margin(12)
-        .x_label_area_size(42)
-        .y_label_area_size(70)
-        .build_cartesian_2d(x0..x1, y0..y1)
-        .map_err(plot_err)?;
-    chart
-        .configure_mesh()
-        .x_desc(x_label)
-        .y_desc(y_label)
-        .label_style((FONT, 14))
-        .axis_desc_style((FONT, 16))
-        .light_line_style(RGBColor(235, 235, 235))
-        .draw()
-        .map_err(plot_err)?;
+    let mut chart = chart(area, title, (x_label, x0..x1), (y_label, y0..y1))?;
     for s in series {
         let color = s.color;
         // Gaps (non-finite values) split the line.
@@ -166,15 +196,7 @@ fn line_chart(
             }
         }
     }
-    chart
-        .configure_series_labels()
-        .label_font((FONT, 14))
-        .background_style(WHITE.mix(0.85))
-        .border_style(BLACK)
-        .position(SeriesLabelPosition::UpperRight)
-        .draw()
-        .map_err(plot_err)?;
-    Ok(())
+    legend(&mut chart, SeriesLabelPosition::UpperRight)
 }
 
 /// Fig. 4: base and gripper paths seen from above, with the table, bottle and marker board;
@@ -203,28 +225,16 @@ pub fn paths(path: &Path, scenario: &Scenario, episodes: &[&EpisodeResult]) -> a
     };
     save_png(path, (900, 900), |root| {
         let names: Vec<&str> = episodes.iter().map(|e| e.method.name()).collect();
-        let mut chart = ChartBuilder::on(root)
-            .caption(
-                format!(
-                    "Fig. 4: base and gripper paths from above ({})",
-                    names.join(", ")
-                ),
-                (FONT, 22),
-            )
-            .margin(14)
-            .x_label_area_size(42)
-            .y_label_area_size(60)
-            .build_cartesian_2d(x0..x1, y0..y1)
-            .map_err(plot_err)?;
-        chart
-            .configure_mesh()
-            .x_desc("world x (m)")
-            .y_desc("world y (m)")
-            .label_style((FONT, 14))
-            .axis_desc_style((FONT, 16))
-            .light_line_style(RGBColor(235, 235, 235))
-            .draw()
-            .map_err(plot_err)?;
+        let title = format!(
+            "Fig. 4: base and gripper paths from above ({})",
+            names.join(", ")
+        );
+        let mut chart = chart(
+            root,
+            &title,
+            ("world x (m)", x0..x1),
+            ("world y (m)", y0..y1),
+        )?;
         // The scene: marker board (a line along its face), table, bottle.
         let t = &scenario.table;
         let grey = RGBColor(150, 150, 150);
@@ -295,14 +305,7 @@ pub fn paths(path: &Path, scenario: &Scenario, episodes: &[&EpisodeResult]) -> a
                 }
             }
         }
-        chart
-            .configure_series_labels()
-            .label_font((FONT, 14))
-            .background_style(WHITE.mix(0.85))
-            .border_style(BLACK)
-            .position(SeriesLabelPosition::LowerLeft)
-            .draw()
-            .map_err(plot_err)?;
+        legend(&mut chart, SeriesLabelPosition::LowerLeft)?;
         root.draw(&Text::new(
             "filled circle: start, open circle: grasp pose reached",
             (70, 872),
@@ -389,25 +392,13 @@ pub fn image_features(
     (width, height): (u32, u32),
 ) -> anyhow::Result<()> {
     save_png(path, (1100, 700), |root| {
-        let mut chart = ChartBuilder::on(root)
-            .caption(
-                format!("Fig. 7: marker points in the image ({})", e.method),
-                (FONT, 22),
-            )
-            .margin(14)
-            .x_label_area_size(42)
-            .y_label_area_size(60)
-            .build_cartesian_2d(0.0..f64::from(width), f64::from(height)..0.0)
-            .map_err(plot_err)?;
-        chart
-            .configure_mesh()
-            .x_desc("u (px)")
-            .y_desc("v (px)")
-            .label_style((FONT, 14))
-            .axis_desc_style((FONT, 16))
-            .light_line_style(RGBColor(235, 235, 235))
-            .draw()
-            .map_err(plot_err)?;
+        let title = format!("Fig. 7: marker points in the image ({})", e.method);
+        let mut chart = chart(
+            root,
+            &title,
+            ("u (px)", 0.0..f64::from(width)),
+            ("v (px)", f64::from(height)..0.0),
+        )?;
         for i in 0..4 {
             let color = PALETTE[i];
             let track: Vec<(f64, f64)> = e
@@ -439,13 +430,7 @@ pub fn image_features(
                     .map_err(plot_err)?;
             }
         }
-        chart
-            .configure_series_labels()
-            .label_font((FONT, 14))
-            .background_style(WHITE.mix(0.85))
-            .border_style(BLACK)
-            .draw()
-            .map_err(plot_err)?;
+        legend(&mut chart, SeriesLabelPosition::UpperRight)?;
         root.draw(&Text::new(
             "filled circle: start, black cross: desired at the grasp pose",
             (70, 675),
