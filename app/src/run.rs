@@ -47,8 +47,8 @@ pub fn prepare_dir(dir: &Path, files: &[&str], force: bool) -> anyhow::Result<()
     std::fs::create_dir_all(dir).with_context(|| format!("cannot create {}", dir.display()))
 }
 
-/// A progress bar on stderr over the episode's simulated time (hidden when stderr is not a
-/// terminal).
+/// A progress bar on stderr over the episode's simulated time (when stderr is not a terminal,
+/// [`run_episode`] prints a plain line every 5 simulated seconds instead).
 pub fn progress_bar(scenario: &Scenario, label: &str) -> ProgressBar {
     let bar = ProgressBar::new((scenario.servo.timeout / scenario.servo.period).ceil() as u64);
     bar.set_style(
@@ -72,13 +72,21 @@ pub fn run_episode(
         let rendered = episode.step()?;
         let n = episode.samples().len();
         if let Some(s) = episode.samples().last() {
-            bar.set_position(n as u64);
-            bar.set_message(format!(
+            let message = format!(
                 "t {:5.1} s  {:<9}  {:.3} m to go",
                 s.t,
                 s.phase.name(),
                 s.true_distance
-            ));
+            );
+            if bar.is_hidden() {
+                // Not a terminal (CI, a log file): a plain line every 5 s of simulated time.
+                if n % 50 == 1 {
+                    eprintln!("{:>5}: {message}", options.method);
+                }
+            } else {
+                bar.set_position(n as u64);
+                bar.set_message(message);
+            }
         }
         if let (Some(writer), true) = (frames.as_deref_mut(), rendered)
             && let Some(rgb) = episode.camera().last_rgb()
