@@ -111,6 +111,13 @@ fn legend<'a, 'b: 'a>(
         .map_err(plot_err)
 }
 
+/// A line of explanation under the chart, at the bottom left.
+fn footnote(root: &DrawingArea<BitMapBackend<'_>, Shift>, text: &str) -> anyhow::Result<()> {
+    let (_, height) = root.dim_in_pixel();
+    root.draw(&Text::new(text, (70, height as i32 - 28), (FONT, 14)))
+        .map_err(plot_err)
+}
+
 /// A named polyline.
 pub struct Series {
     /// Legend text.
@@ -306,13 +313,10 @@ pub fn paths(path: &Path, scenario: &Scenario, episodes: &[&EpisodeResult]) -> a
             }
         }
         legend(&mut chart, SeriesLabelPosition::LowerLeft)?;
-        root.draw(&Text::new(
+        footnote(
+            root,
             "filled circle: start, open circle: grasp pose reached",
-            (70, 872),
-            (FONT, 14),
-        ))
-        .map_err(plot_err)?;
-        Ok(())
+        )
     })
 }
 
@@ -431,13 +435,10 @@ pub fn image_features(
             }
         }
         legend(&mut chart, SeriesLabelPosition::UpperRight)?;
-        root.draw(&Text::new(
+        footnote(
+            root,
             "filled circle: start, black cross: desired at the grasp pose",
-            (70, 675),
-            (FONT, 14),
-        ))
-        .map_err(plot_err)?;
-        Ok(())
+        )
     })
 }
 

@@ -167,12 +167,12 @@ fn write_result(
         "  wall {:.1} s: physics {:.1}, render {:.1}, detect {:.1}, pose {:.2}, control {:.2}",
         r.wall_secs, w.physics, w.render, w.detect, w.pose, w.control
     )?;
-    let mut files = format!("  wrote {}", dir.join("run.csv").display());
-    let _ = write!(files, ", summary.json and 5 figures");
-    if let Some(f) = frames {
-        let _ = write!(files, "; {} frames", f.written());
-    }
-    writeln!(out, "{files}")?;
+    let frames = frames.map_or(String::new(), |f| format!("; {} frames", f.written()));
+    writeln!(
+        out,
+        "  wrote {}, summary.json and 5 figures{frames}",
+        dir.join("run.csv").display()
+    )?;
     Ok(())
 }
 

@@ -15,7 +15,7 @@ use nalgebra::{Matrix6, Vector6};
 
 use crate::camera::Intrinsics;
 use crate::error::Result;
-use crate::kinematics::{ARM_DOF, BasePose, Command};
+use crate::kinematics::{ARM_DOF, ArmJoints, BasePose, Command};
 use crate::pinv::{PseudoInverseMethod, pseudo_inverse};
 use crate::robot::{Camera, Robot};
 use crate::servo_loop::{GraspCriterion, ServoLoop, ServoTarget, StepReport, StepStatus};
@@ -188,7 +188,8 @@ impl GraspTask {
     /// (marker lost for too long).
     pub fn step(&mut self, robot: &mut dyn Robot, camera: &mut dyn Camera) -> Result<TaskStep> {
         let phase = self.phase;
-        let now = robot.joint_state()?.stamp_secs;
+        let joints = robot.joint_state()?;
+        let now = joints.stamp_secs;
         match phase {
             Phase::PreGrasp | Phase::Approach => {
                 let report = self.servo.step(robot, camera)?;
@@ -232,7 +233,7 @@ impl GraspTask {
             Phase::Lifting { since_secs } => {
                 let lift_secs = self.settings.lift_m / self.settings.lift_speed;
                 if now - since_secs < lift_secs {
-                    let command = self.lift_command(robot)?;
+                    let command = self.lift_command(&joints.positions)?;
                     robot.command(&command)?;
                     return Ok(TaskStep {
                         phase,
@@ -268,10 +269,9 @@ impl GraspTask {
 
     /// Arm joint rates that move the gripper straight up at the lifting speed, the base still:
     /// the arm's six columns of the global Jacobian (Eq. 17) inverted.
-    fn lift_command(&self, robot: &dyn Robot) -> Result<Command> {
-        let q = robot.joint_state()?.positions;
+    fn lift_command(&self, q: &ArmJoints) -> Result<Command> {
         let base = self.base.unwrap_or_default();
-        let j = self.servo.model().kinematics(&base, &q).global_jacobian;
+        let j = self.servo.model().kinematics(&base, q).global_jacobian;
         let arm = Matrix6::from_fn(|r, c| j[(r, c)]);
         let rates = pseudo_inverse(&arm, PseudoInverseMethod::default()).matrix
             * Vector6::new(0.0, 0.0, self.settings.lift_speed, 0.0, 0.0, 0.0);

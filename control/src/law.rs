@@ -91,6 +91,21 @@ impl LawOutput {
     pub fn lyapunov(&self) -> f64 {
         0.5 * (self.pose_error.norm_squared() + self.image_error.norm_squared())
     }
+
+    /// The gripper position error |e_t| (m).
+    pub fn position_error(&self) -> f64 {
+        self.pose_error.fixed_rows::<3>(0).norm()
+    }
+
+    /// The gripper rotation error θ = |θu| (rad).
+    pub fn rotation_error(&self) -> f64 {
+        self.pose_error.fixed_rows::<3>(3).norm()
+    }
+
+    /// The RMS image error of the four points (px).
+    pub fn pixel_rms(&self) -> f64 {
+        (self.image_error.norm_squared() / 4.0).sqrt()
+    }
 }
 
 impl ServoLaw {

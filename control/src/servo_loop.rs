@@ -245,7 +245,6 @@ pub struct ServoLoop {
     filter: Option<PoseKalmanFilter>,
     previous_pose: Option<Isometry3<f64>>,
     lost_since: Option<f64>,
-    last_command: Command,
     /// The global Jacobian at the last period's configuration and the rates measured then
     /// (encoders and wheel odometry), for the filter's prediction.
     last_jacobian: Option<GlobalJacobianMatrix>,
@@ -270,7 +269,6 @@ impl ServoLoop {
             filter: None,
             previous_pose: None,
             lost_since: None,
-            last_command: Command::zeros(),
             last_jacobian: None,
             last_rates: Command::zeros(),
             last_stamp: None,
@@ -315,7 +313,6 @@ impl ServoLoop {
         timing: StepTiming,
     ) -> Result<StepReport> {
         robot.stop()?;
-        self.last_command = Command::zeros();
         Ok(StepReport {
             status,
             command: Command::zeros(),
@@ -429,11 +426,10 @@ impl ServoLoop {
         });
         let (command, sigma) =
             joint_command(&kin.global_jacobian, &out.gripper_twist, self.config.pinv);
-        let pixel_rms = (out.image_error.norm_squared() / 4.0).sqrt();
         let g = &self.config.grasp;
-        let reached = out.pose_error.fixed_rows::<3>(0).norm() < g.position_m
-            && out.pose_error.fixed_rows::<3>(3).norm() < g.rotation_rad
-            && pixel_rms < g.pixel_rms;
+        let reached = out.position_error() < g.position_m
+            && out.rotation_error() < g.rotation_rad
+            && out.pixel_rms() < g.pixel_rms;
         let report = |status, command, timing| StepReport {
             status,
             command,
@@ -447,7 +443,6 @@ impl ServoLoop {
         };
         if reached {
             robot.stop()?;
-            self.last_command = Command::zeros();
             timing.control_secs = clock.elapsed().as_secs_f64();
             return Ok(report(StepStatus::Converged, Command::zeros(), timing));
         }
@@ -459,7 +454,6 @@ impl ServoLoop {
             Err(e) => return Err(e),
         };
         robot.command(&command)?;
-        self.last_command = command;
         self.last_jacobian = Some(kin.global_jacobian);
         self.last_rates = measured;
         timing.control_secs = clock.elapsed().as_secs_f64();

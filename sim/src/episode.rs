@@ -8,7 +8,7 @@ use hvs_control::gain::Gain;
 use hvs_control::grasp::{GraspSettings, GraspTask, Phase};
 use hvs_control::ibvs::Ibvs;
 use hvs_control::kinematics::{BasePose, Command};
-use hvs_control::law::ServoLaw;
+use hvs_control::law::{LawOutput, ServoLaw};
 use hvs_control::pbvs::Pbvs;
 use hvs_control::saturation::VelocityLimits;
 use hvs_control::servo_loop::{ServoConfig, ServoLoop, ServoTarget, StepStatus};
@@ -345,10 +345,10 @@ impl Episode {
             command: step.command,
             points: report.and_then(|r| r.points),
             desired,
-            pos_error: law.map_or(nan, |l| l.pose_error.fixed_rows::<3>(0).norm()),
-            rot_error: law.map_or(nan, |l| l.pose_error.fixed_rows::<3>(3).norm()),
-            pixel_error: law.map_or(nan, |l| (l.image_error.norm_squared() / 4.0).sqrt()),
-            lyapunov: law.map_or(nan, hvs_control::law::LawOutput::lyapunov),
+            pos_error: law.map_or(nan, LawOutput::position_error),
+            rot_error: law.map_or(nan, LawOutput::rotation_error),
+            pixel_error: law.map_or(nan, LawOutput::pixel_rms),
+            lyapunov: law.map_or(nan, LawOutput::lyapunov),
             true_distance: (gripper.translation.vector - goal.translation.vector).norm(),
             marker_visible: report
                 .is_some_and(|r| !matches!(r.status, StepStatus::MarkerLost { .. })),
