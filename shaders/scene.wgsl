@@ -4,11 +4,21 @@
 // `view_proj` maps world points to clip space through the OpenCV pinhole model built from
 // (fx, fy, cx, cy), with pixel (0, 0) the centre of the top-left pixel.
 //
-// The marker board (kind 1) is white with four dark squares that are not triangles: each
-// fragment takes the exact area of its pixel that each square covers, from the squares' corners
-// projected analytically on the CPU (turned into edge lines and bounding boxes there). The edges of a square stay straight under a pinhole
-// camera, so this is exact along the edges (the coverage of a unit pixel cut by a line has a
-// closed form), and the depth test still hides the board behind whatever stands in front.
+// Two fragment entry points, one pipeline each, so that no fragment pays for work it does not
+// need (a software rasterizer runs both sides of a branch):
+// - `fs_solid`: lit flat colour, for every triangle, the marker board included (white);
+// - `fs_squares`: the board's four dark squares, which are not triangles: each fragment takes
+//   the exact area of its pixel that each square covers, from the squares' corners projected
+//   analytically on the CPU (turned into edge lines and bounding boxes there). It redraws the
+//   board's own triangles with the depth test `Equal` (same vertex shader, `@invariant`
+//   position: the same depths), once per square, each time clipped by a scissor rectangle to
+//   that square's bounding box, so it runs on a few thousand pixels, not on the whole board.
+//   The edges of a square stay straight under a pinhole camera, so the coverage is exact along
+//   the edges (the coverage of a unit pixel cut by a line has a closed form), and the depth test
+//   still hides the squares behind whatever stands in front of the board.
+//
+// Both write the luma (R8, the grey image the detector reads: 0.2126 R + 0.7152 G + 0.0722 B of
+// the colour before quantization) and, when asked for, the lit colour (RGBA8).
 
 struct Frame {
     view_proj: mat4x4<f32>,
@@ -32,14 +42,19 @@ struct VertexIn {
     @location(0) position: vec3<f32>,
     @location(1) normal: vec3<f32>,
     @location(2) color: vec3<f32>,
-    @location(3) kind: u32,
 };
 
 struct VertexOut {
-    @builtin(position) clip: vec4<f32>,
-    @location(0) normal: vec3<f32>,
-    @location(1) color: vec3<f32>,
-    @location(2) @interpolate(flat) kind: u32,
+    @builtin(position) @invariant clip: vec4<f32>,
+    @location(0) @interpolate(flat) normal: vec3<f32>,
+    @location(1) @interpolate(flat) color: vec3<f32>,
+};
+
+// The grey target first: the grey-only pipelines have just that one (a render pass whose first
+// colour attachment is absent does not clear the others on wgpu's GL backend).
+struct FragmentOut {
+    @location(0) luma: vec4<f32>,
+    @location(1) color: vec4<f32>,
 };
 
 @vertex
@@ -48,8 +63,24 @@ fn vs_main(v: VertexIn) -> VertexOut {
     out.clip = frame.view_proj * vec4<f32>(v.position, 1.0);
     out.normal = v.normal;
     out.color = v.color;
-    out.kind = v.kind;
     return out;
+}
+
+fn shade(normal: vec3<f32>) -> f32 {
+    let n = normalize(normal);
+    return 0.55 + 0.45 * abs(dot(n, frame.light_dir.xyz));
+}
+
+fn lit(color: vec3<f32>) -> FragmentOut {
+    var out: FragmentOut;
+    out.color = vec4<f32>(color, 1.0);
+    out.luma = vec4<f32>(dot(color, vec3<f32>(0.2126, 0.7152, 0.0722)), 0.0, 0.0, 1.0);
+    return out;
+}
+
+@fragment
+fn fs_solid(in: VertexOut) -> FragmentOut {
+    return lit(in.color * shade(in.normal));
 }
 
 // Fraction of a unit pixel on the inner side of edge `e`, for a pixel centred at `px`: the area
@@ -88,20 +119,13 @@ fn square_coverage(px: vec2<f32>, i: u32) -> f32 {
 }
 
 @fragment
-fn fs_main(in: VertexOut) -> @location(0) vec4<f32> {
-    let n = normalize(in.normal);
-    let shade = 0.55 + 0.45 * abs(dot(n, frame.light_dir.xyz));
-    var color = in.color;
-    if in.kind == 1u {
-        // Pixel coordinates: fragment positions are pixel centres at (i + 0.5, j + 0.5).
-        let px = in.clip.xy - vec2<f32>(0.5, 0.5);
-        var dark = 0.0;
-        // Unrolled with constant indices: software rasterizers are slow at dynamically indexed
-        // uniform arrays.
-        if frame.params.x > 0.0 {
-            dark = square_coverage(px, 0u) + square_coverage(px, 1u) + square_coverage(px, 2u) + square_coverage(px, 3u);
-        }
-        color = vec3<f32>(mix(frame.params.y, frame.params.z, clamp(dark, 0.0, 1.0)));
-    }
-    return vec4<f32>(color * shade, 1.0);
+fn fs_squares(in: VertexOut) -> FragmentOut {
+    // Pixel coordinates: fragment positions are pixel centres at (i + 0.5, j + 0.5).
+    let px = in.clip.xy - vec2<f32>(0.5, 0.5);
+    // All four squares (their boxes rarely overlap; where they do, every pass writes the same
+    // value). Unrolled with constant indices: software rasterizers are slow at dynamically
+    // indexed uniform arrays.
+    let dark = square_coverage(px, 0u) + square_coverage(px, 1u) + square_coverage(px, 2u) + square_coverage(px, 3u);
+    let grey = mix(frame.params.y, frame.params.z, clamp(dark, 0.0, 1.0));
+    return lit(vec3<f32>(grey) * shade(in.normal));
 }

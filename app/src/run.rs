@@ -68,6 +68,7 @@ pub fn run_episode(
     mut frames: Option<&mut FrameWriter>,
 ) -> anyhow::Result<EpisodeResult> {
     let mut episode = Episode::new(scenario, options)?;
+    episode.camera_mut().keep_colour(frames.is_some());
     while !episode.is_finished() {
         let rendered = episode.step()?;
         let n = episode.samples().len();

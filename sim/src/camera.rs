@@ -5,7 +5,7 @@ use hvs_control::camera::Intrinsics;
 use hvs_control::robot::{Camera, Frame};
 
 use crate::noise::ImageNoise;
-use crate::render::{RenderError, Renderer, SceneGeometry, Vertex};
+use crate::render::{Readback, RenderError, Renderer, SceneGeometry, Vertex};
 use crate::world::SimWorld;
 
 /// hvs-control's [`Camera`] for the simulator.
@@ -16,6 +16,7 @@ pub struct SimCamera {
     intrinsics: Intrinsics,
     pending: Option<Frame>,
     sequence: u64,
+    keep_colour: bool,
     last_rgb: Option<image::RgbImage>,
     noise: Option<ImageNoise>,
 }
@@ -40,6 +41,7 @@ impl SimCamera {
             intrinsics,
             pending: None,
             sequence: 0,
+            keep_colour: false,
             last_rgb: None,
             noise: {
                 let n = &world.scenario().noise;
@@ -48,25 +50,63 @@ impl SimCamera {
         })
     }
 
-    /// Exposes a frame of `world` now, with the scenario's sensor noise; the next
-    /// [`Camera::latest_frame`] returns it.
-    pub fn capture(&mut self, world: &SimWorld) -> Result<(), RenderError> {
-        let mut rgb = world.render_camera(&self.geometry, &mut self.renderer, &mut self.scratch)?;
-        if let Some(noise) = &mut self.noise {
-            noise.apply(&mut rgb);
+    /// Also keep each frame in colour, for [`SimCamera::last_rgb`] (default: off, the loop reads
+    /// grey frames only, and reading back colour costs time).
+    pub fn keep_colour(&mut self, keep: bool) {
+        self.keep_colour = keep;
+        if !keep {
+            self.last_rgb = None;
         }
-        let image = image::imageops::grayscale(&rgb);
+    }
+
+    /// Exposes a frame of `world` now, with the scenario's sensor noise on the grey levels; the
+    /// next [`Camera::latest_frame`] returns it.
+    pub fn capture(&mut self, world: &SimWorld) -> Result<(), RenderError> {
+        let readback = if self.keep_colour {
+            Readback::GreyAndColour
+        } else {
+            Readback::Grey
+        };
+        let camera = world.camera_for_render()?;
+        let mut frame = world.render_view_frame(
+            &self.geometry,
+            &mut self.renderer,
+            &camera,
+            &self.intrinsics,
+            &mut self.scratch,
+            readback,
+        )?;
+        if let Some(noise) = &mut self.noise {
+            match frame.colour.as_mut() {
+                // The same noise on the three channels of the saved frame, so that its grey is
+                // what the loop saw.
+                Some(rgb) => {
+                    let clean = frame.grey.clone();
+                    noise.apply(&mut frame.grey);
+                    for ((px, &noisy), &clean) in
+                        rgb.pixels_mut().zip(frame.grey.iter()).zip(clean.iter())
+                    {
+                        let n = i16::from(noisy) - i16::from(clean);
+                        for c in &mut px.0 {
+                            *c = (i16::from(*c) + n).clamp(0, 255) as u8;
+                        }
+                    }
+                }
+                None => noise.apply(&mut frame.grey),
+            }
+        }
         self.sequence += 1;
         self.pending = Some(Frame {
             stamp_secs: world.time_secs(),
             sequence: self.sequence,
-            image,
+            image: frame.grey,
         });
-        self.last_rgb = Some(rgb);
+        self.last_rgb = frame.colour;
         Ok(())
     }
 
-    /// The colour image of the last capture (for saving frame sequences).
+    /// The colour image of the last capture, when [`SimCamera::keep_colour`] is on (for saving
+    /// frame sequences).
     pub fn last_rgb(&self) -> Option<&image::RgbImage> {
         self.last_rgb.as_ref()
     }

@@ -258,6 +258,11 @@ impl Episode {
         &self.camera
     }
 
+    /// The camera, to change what it keeps ([`SimCamera::keep_colour`] for saving frames).
+    pub fn camera_mut(&mut self) -> &mut SimCamera {
+        &mut self.camera
+    }
+
     /// The task.
     pub fn task(&self) -> &GraspTask {
         &self.task

@@ -1,11 +1,12 @@
-//! The headless wgpu renderer: an off-screen colour and depth target, one pipeline, and
-//! readback with the padded row layout wgpu requires.
+//! The headless wgpu renderer: off-screen colour, grey and depth targets, two pipelines (lit
+//! solids; the marker's analytic squares on the board only), and readback with the padded row
+//! layout wgpu requires, of the grey image alone unless the colour one is asked for.
 
 use std::sync::{Arc, Mutex};
 
 use bytemuck::{Pod, Zeroable};
 use hvs_control::camera::Intrinsics;
-use image::RgbImage;
+use image::{GrayImage, RgbImage};
 use nalgebra::{Isometry3, Matrix4};
 
 /// The scene shader (`shaders/scene.wgsl`).
@@ -32,6 +33,20 @@ pub enum RenderError {
         /// Why.
         message: String,
     },
+    /// The image is larger than the adapter can draw.
+    #[error(
+        "image size {width}x{height} exceeds the largest texture side {max_side} px of {adapter} (max_texture_dimension_2d)"
+    )]
+    TooLarge {
+        /// Requested width.
+        width: u32,
+        /// Requested height.
+        height: u32,
+        /// The adapter's `max_texture_dimension_2d`.
+        max_side: u32,
+        /// The adapter.
+        adapter: String,
+    },
     /// The intrinsics do not match the render target.
     #[error("intrinsics are for {got_w}x{got_h} but the renderer draws {w}x{h}")]
     SizeMismatch {
@@ -49,8 +64,8 @@ pub enum RenderError {
     Gpu(String),
 }
 
-/// One vertex: world position, normal, colour and kind (0 lit solid, 1 marker board).
-/// `#[repr(C)]` following WGSL vertex rules (40 bytes).
+/// One vertex: world position, normal and colour. `#[repr(C)]` following WGSL vertex rules
+/// (36 bytes).
 #[repr(C)]
 #[derive(Debug, Clone, Copy, PartialEq, Pod, Zeroable)]
 pub struct Vertex {
@@ -60,8 +75,6 @@ pub struct Vertex {
     pub normal: [f32; 3],
     /// Linear RGB in [0, 1].
     pub color: [f32; 3],
-    /// 0: a lit solid; 1: the marker board with its analytic squares.
-    pub kind: u32,
 }
 
 /// The uniform block, following WGSL uniform layout rules (672 bytes).
@@ -121,6 +134,9 @@ fn marker_edges(corners: &[[f64; 2]; 16], uniform: &mut FrameUniform) {
 pub struct FrameInputs<'a> {
     /// Triangles in world coordinates (three vertices each).
     pub vertices: &'a [Vertex],
+    /// The vertices of `vertices` that are the marker board's triangles (drawn white, then
+    /// redrawn with its squares where they are).
+    pub board: std::ops::Range<u32>,
     /// Camera pose (OpenCV optical frame) in the world.
     pub world_from_camera: Isometry3<f64>,
     /// Intrinsics; their size must be the renderer's.
@@ -158,22 +174,127 @@ pub fn projection(k: &Intrinsics) -> Matrix4<f64> {
     )
 }
 
+/// What a frame is read back as.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Readback {
+    /// The grey image only (what the detector reads): a quarter of the colour image's bytes.
+    Grey,
+    /// The grey image and the colour image (for saving frames).
+    GreyAndColour,
+}
+
+/// One rendered frame.
+#[derive(Debug, Clone)]
+pub struct RenderedFrame {
+    /// The luma of the lit colour (0.2126 R + 0.7152 G + 0.0722 B, before quantization).
+    pub grey: GrayImage,
+    /// The colour image, when asked for.
+    pub colour: Option<RgbImage>,
+}
+
+/// An off-screen target and the buffer it is read back through, with the padded row layout
+/// wgpu requires (rows of `COPY_BYTES_PER_ROW_ALIGNMENT` = 256 bytes).
+struct Target {
+    texture: wgpu::Texture,
+    view: wgpu::TextureView,
+    readback: wgpu::Buffer,
+    bytes_per_pixel: u32,
+    padded_row: u32,
+}
+
+impl Target {
+    fn new(device: &wgpu::Device, extent: wgpu::Extent3d, format: wgpu::TextureFormat) -> Self {
+        let bytes_per_pixel = format.block_copy_size(None).unwrap_or(4);
+        let texture = device.create_texture(&wgpu::TextureDescriptor {
+            label: Some("target"),
+            size: extent,
+            mip_level_count: 1,
+            sample_count: 1,
+            dimension: wgpu::TextureDimension::D2,
+            format,
+            usage: wgpu::TextureUsages::RENDER_ATTACHMENT | wgpu::TextureUsages::COPY_SRC,
+            view_formats: &[],
+        });
+        let view = texture.create_view(&Default::default());
+        let align = wgpu::COPY_BYTES_PER_ROW_ALIGNMENT;
+        let padded_row = (bytes_per_pixel * extent.width).div_ceil(align) * align;
+        let readback = device.create_buffer(&wgpu::BufferDescriptor {
+            label: Some("readback"),
+            size: u64::from(padded_row) * u64::from(extent.height),
+            usage: wgpu::BufferUsages::MAP_READ | wgpu::BufferUsages::COPY_DST,
+            mapped_at_creation: false,
+        });
+        Self {
+            texture,
+            view,
+            readback,
+            bytes_per_pixel,
+            padded_row,
+        }
+    }
+
+    fn copy(&self, encoder: &mut wgpu::CommandEncoder, extent: wgpu::Extent3d) {
+        encoder.copy_texture_to_buffer(
+            wgpu::TexelCopyTextureInfo {
+                texture: &self.texture,
+                mip_level: 0,
+                origin: wgpu::Origin3d::ZERO,
+                aspect: wgpu::TextureAspect::All,
+            },
+            wgpu::TexelCopyBufferInfo {
+                buffer: &self.readback,
+                layout: wgpu::TexelCopyBufferLayout {
+                    offset: 0,
+                    bytes_per_row: Some(self.padded_row),
+                    rows_per_image: Some(extent.height),
+                },
+            },
+            extent,
+        );
+    }
+
+    /// Unpads the mapped rows into `out`, `channels` bytes per pixel of the `bytes_per_pixel`.
+    fn unpad(&self, width: u32, channels: usize, out: &mut [u8]) -> Result<(), RenderError> {
+        let slice = self.readback.slice(..);
+        let data = slice
+            .get_mapped_range()
+            .map_err(|e| RenderError::Gpu(e.to_string()))?;
+        let (w, pad, bpp) = (
+            width as usize,
+            self.padded_row as usize,
+            self.bytes_per_pixel as usize,
+        );
+        for (y, row) in out.chunks_exact_mut(channels * w).enumerate() {
+            let src = &data[y * pad..y * pad + bpp * w];
+            if channels == bpp {
+                row.copy_from_slice(src);
+            } else {
+                for (dst, px) in row.chunks_exact_mut(channels).zip(src.chunks_exact(bpp)) {
+                    dst.copy_from_slice(&px[..channels]);
+                }
+            }
+        }
+        Ok(())
+    }
+}
+
 /// A headless renderer of fixed size.
 pub struct Renderer {
     device: wgpu::Device,
     queue: wgpu::Queue,
-    pipeline: wgpu::RenderPipeline,
+    /// The two pipelines (lit solids, the board's squares) writing colour and grey, and the
+    /// same writing grey only.
+    with_colour: [wgpu::RenderPipeline; 2],
+    grey_only: [wgpu::RenderPipeline; 2],
     bind_group: wgpu::BindGroup,
     uniform: wgpu::Buffer,
-    color: wgpu::Texture,
-    color_view: wgpu::TextureView,
+    colour: Target,
+    luma: Target,
     depth_view: wgpu::TextureView,
-    readback: wgpu::Buffer,
     vertices: wgpu::Buffer,
     vertex_capacity: u64,
     width: u32,
     height: u32,
-    padded_row: u32,
     adapter: String,
     errors: Arc<Mutex<Vec<String>>>,
 }
@@ -186,6 +307,10 @@ impl std::fmt::Debug for Renderer {
             .finish()
     }
 }
+
+const COLOUR_FORMAT: wgpu::TextureFormat = wgpu::TextureFormat::Rgba8Unorm;
+const LUMA_FORMAT: wgpu::TextureFormat = wgpu::TextureFormat::R8Unorm;
+const DEPTH_FORMAT: wgpu::TextureFormat = wgpu::TextureFormat::Depth32Float;
 
 impl Renderer {
     /// A renderer of `width` x `height` pixels on the first adapter (honouring `WGPU_BACKEND`).
@@ -206,6 +331,15 @@ impl Renderer {
         .map_err(|e| RenderError::NoAdapter(e.to_string()))?;
         let info = adapter.get_info();
         let adapter_name = format!("{} ({:?})", info.name, info.backend);
+        let max_side = adapter.limits().max_texture_dimension_2d;
+        if width > max_side || height > max_side {
+            return Err(RenderError::TooLarge {
+                width,
+                height,
+                max_side,
+                adapter: adapter_name,
+            });
+        }
         let (device, queue) = pollster::block_on(adapter.request_device(&wgpu::DeviceDescriptor {
             label: Some("hvs renderer"),
             required_features: wgpu::Features::empty(),
@@ -261,87 +395,82 @@ impl Renderer {
             bind_group_layouts: &[Some(&layout)],
             immediate_size: 0,
         });
-        let attributes =
-            wgpu::vertex_attr_array![0 => Float32x3, 1 => Float32x3, 2 => Float32x3, 3 => Uint32];
-        let vertex_layout = wgpu::VertexBufferLayout {
-            array_stride: size_of::<Vertex>() as u64,
-            step_mode: wgpu::VertexStepMode::Vertex,
-            attributes: &attributes,
-        };
-        let pipeline = device.create_render_pipeline(&wgpu::RenderPipelineDescriptor {
-            label: Some("scene"),
-            layout: Some(&pipeline_layout),
-            vertex: wgpu::VertexState {
-                module: &shader,
-                entry_point: Some("vs_main"),
-                compilation_options: Default::default(),
-                buffers: &[Some(vertex_layout)],
-            },
-            // Parry's meshes wind counter-clockwise seen from outside; the OpenCV-to-NDC projection
-            // flips y (a reflection), so outside faces arrive clockwise.
-            primitive: wgpu::PrimitiveState {
-                front_face: wgpu::FrontFace::Cw,
-                cull_mode: Some(wgpu::Face::Back),
-                ..Default::default()
-            },
-            depth_stencil: Some(wgpu::DepthStencilState {
-                format: wgpu::TextureFormat::Depth32Float,
-                depth_write_enabled: Some(true),
-                depth_compare: Some(wgpu::CompareFunction::Less),
-                stencil: Default::default(),
-                bias: Default::default(),
-            }),
-            multisample: Default::default(),
-            fragment: Some(wgpu::FragmentState {
-                module: &shader,
-                entry_point: Some("fs_main"),
-                compilation_options: Default::default(),
-                targets: &[Some(wgpu::ColorTargetState {
-                    format: wgpu::TextureFormat::Rgba8Unorm,
+        let attributes = wgpu::vertex_attr_array![0 => Float32x3, 1 => Float32x3, 2 => Float32x3];
+        let pipeline = |entry: &str, depth_compare, depth_write, colour: bool| {
+            let target = |format| {
+                Some(wgpu::ColorTargetState {
+                    format,
                     blend: None,
                     write_mask: wgpu::ColorWrites::ALL,
-                })],
-            }),
-            multiview_mask: None,
-            cache: None,
-        });
+                })
+            };
+            // The shader writes grey at location 0 and colour at 1 (see `scene.wgsl`).
+            let with_colour = [target(LUMA_FORMAT), target(COLOUR_FORMAT)];
+            let targets = if colour {
+                &with_colour[..]
+            } else {
+                &with_colour[..1]
+            };
+            device.create_render_pipeline(&wgpu::RenderPipelineDescriptor {
+                label: Some(entry),
+                layout: Some(&pipeline_layout),
+                vertex: wgpu::VertexState {
+                    module: &shader,
+                    entry_point: Some("vs_main"),
+                    compilation_options: Default::default(),
+                    buffers: &[Some(wgpu::VertexBufferLayout {
+                        array_stride: size_of::<Vertex>() as u64,
+                        step_mode: wgpu::VertexStepMode::Vertex,
+                        attributes: &attributes,
+                    })],
+                },
+                // Parry's meshes wind counter-clockwise seen from outside; the OpenCV-to-NDC
+                // projection flips y (a reflection), so outside faces arrive clockwise.
+                primitive: wgpu::PrimitiveState {
+                    front_face: wgpu::FrontFace::Cw,
+                    cull_mode: Some(wgpu::Face::Back),
+                    ..Default::default()
+                },
+                depth_stencil: Some(wgpu::DepthStencilState {
+                    format: DEPTH_FORMAT,
+                    depth_write_enabled: Some(depth_write),
+                    depth_compare: Some(depth_compare),
+                    stencil: Default::default(),
+                    bias: Default::default(),
+                }),
+                multisample: Default::default(),
+                fragment: Some(wgpu::FragmentState {
+                    module: &shader,
+                    entry_point: Some(entry),
+                    compilation_options: Default::default(),
+                    targets,
+                }),
+                multiview_mask: None,
+                cache: None,
+            })
+        };
+        // The board's own triangles are drawn again by `fs_squares`, where they won the depth test.
+        let pipelines = |colour| {
+            [
+                pipeline("fs_solid", wgpu::CompareFunction::Less, true, colour),
+                pipeline("fs_squares", wgpu::CompareFunction::Equal, false, colour),
+            ]
+        };
+        let (with_colour, grey_only) = (pipelines(true), pipelines(false));
         let extent = wgpu::Extent3d {
             width,
             height,
             depth_or_array_layers: 1,
         };
-        let target = |format, usage, label| {
-            device.create_texture(&wgpu::TextureDescriptor {
-                label: Some(label),
-                size: extent,
-                mip_level_count: 1,
-                sample_count: 1,
-                dimension: wgpu::TextureDimension::D2,
-                format,
-                usage,
-                view_formats: &[],
-            })
-        };
-        let color = target(
-            wgpu::TextureFormat::Rgba8Unorm,
-            wgpu::TextureUsages::RENDER_ATTACHMENT | wgpu::TextureUsages::COPY_SRC,
-            "colour",
-        );
-        let depth = target(
-            wgpu::TextureFormat::Depth32Float,
-            wgpu::TextureUsages::RENDER_ATTACHMENT,
-            "depth",
-        );
-        let color_view = color.create_view(&Default::default());
-        let depth_view = depth.create_view(&Default::default());
-        // Rows of the readback buffer are padded to COPY_BYTES_PER_ROW_ALIGNMENT (256 B).
-        let align = wgpu::COPY_BYTES_PER_ROW_ALIGNMENT;
-        let padded_row = (4 * width).div_ceil(align) * align;
-        let readback = device.create_buffer(&wgpu::BufferDescriptor {
-            label: Some("readback"),
-            size: u64::from(padded_row) * u64::from(height),
-            usage: wgpu::BufferUsages::MAP_READ | wgpu::BufferUsages::COPY_DST,
-            mapped_at_creation: false,
+        let depth = device.create_texture(&wgpu::TextureDescriptor {
+            label: Some("depth"),
+            size: extent,
+            mip_level_count: 1,
+            sample_count: 1,
+            dimension: wgpu::TextureDimension::D2,
+            format: DEPTH_FORMAT,
+            usage: wgpu::TextureUsages::RENDER_ATTACHMENT,
+            view_formats: &[],
         });
         let vertex_capacity = 4096;
         let vertices = device.create_buffer(&wgpu::BufferDescriptor {
@@ -351,20 +480,19 @@ impl Renderer {
             mapped_at_creation: false,
         });
         Ok(Self {
+            colour: Target::new(&device, extent, COLOUR_FORMAT),
+            luma: Target::new(&device, extent, LUMA_FORMAT),
+            depth_view: depth.create_view(&Default::default()),
             device,
             queue,
-            pipeline,
+            with_colour,
+            grey_only,
             bind_group,
             uniform,
-            color,
-            color_view,
-            depth_view,
-            readback,
             vertices,
             vertex_capacity,
             width,
             height,
-            padded_row,
             adapter: adapter_name,
             errors,
         })
@@ -382,6 +510,17 @@ impl Renderer {
 
     /// Draws one frame and reads it back as RGB8.
     pub fn render(&mut self, frame: &FrameInputs<'_>) -> Result<RgbImage, RenderError> {
+        let out = self.render_frame(frame, Readback::GreyAndColour)?;
+        out.colour
+            .ok_or_else(|| RenderError::Gpu("the colour image was not read back".into()))
+    }
+
+    /// Draws one frame and reads back what `readback` asks for.
+    pub fn render_frame(
+        &mut self,
+        frame: &FrameInputs<'_>,
+        readback: Readback,
+    ) -> Result<RenderedFrame, RenderError> {
         let k = &frame.intrinsics;
         if (k.width, k.height) != (self.width, self.height) {
             return Err(RenderError::SizeMismatch {
@@ -423,25 +562,31 @@ impl Renderer {
             self.queue
                 .write_buffer(&self.vertices, 0, bytemuck::cast_slice(frame.vertices));
         }
+        let board = frame.board.start.min(needed as u32)..frame.board.end.min(needed as u32);
+        let colour = readback == Readback::GreyAndColour;
         let mut encoder = self.device.create_command_encoder(&Default::default());
         {
-            let mut pass = encoder.begin_render_pass(&wgpu::RenderPassDescriptor {
-                label: Some("scene"),
-                color_attachments: &[Some(wgpu::RenderPassColorAttachment {
-                    view: &self.color_view,
+            // A pale sky-grey background (its luma in the grey target).
+            let sky = [0.78, 0.8, 0.83];
+            let sky_luma = 0.2126 * sky[0] + 0.7152 * sky[1] + 0.0722 * sky[2];
+            let attachment = |view, [r, g, b]: [f64; 3]| {
+                Some(wgpu::RenderPassColorAttachment {
+                    view,
                     depth_slice: None,
                     resolve_target: None,
                     ops: wgpu::Operations {
-                        // A pale sky-grey background.
-                        load: wgpu::LoadOp::Clear(wgpu::Color {
-                            r: 0.78,
-                            g: 0.8,
-                            b: 0.83,
-                            a: 1.0,
-                        }),
+                        load: wgpu::LoadOp::Clear(wgpu::Color { r, g, b, a: 1.0 }),
                         store: wgpu::StoreOp::Store,
                     },
-                })],
+                })
+            };
+            let attachments = [
+                attachment(&self.luma.view, [sky_luma, 0.0, 0.0]),
+                attachment(&self.colour.view, sky),
+            ];
+            let mut pass = encoder.begin_render_pass(&wgpu::RenderPassDescriptor {
+                label: Some("scene"),
+                color_attachments: &attachments[..if colour { 2 } else { 1 }],
                 depth_stencil_attachment: Some(wgpu::RenderPassDepthStencilAttachment {
                     view: &self.depth_view,
                     depth_ops: Some(wgpu::Operations {
@@ -454,67 +599,103 @@ impl Renderer {
                 occlusion_query_set: None,
                 multiview_mask: None,
             });
-            pass.set_pipeline(&self.pipeline);
             pass.set_bind_group(0, &self.bind_group, &[]);
             pass.set_vertex_buffer(0, self.vertices.slice(..));
-            pass.draw(0..frame.vertices.len() as u32, 0..1);
+            let [solid, squares] = if colour {
+                &self.with_colour
+            } else {
+                &self.grey_only
+            };
+            pass.set_pipeline(solid);
+            pass.draw(0..needed as u32, 0..1);
+            if frame.marker_corners_px.is_some() && !board.is_empty() {
+                pass.set_pipeline(squares);
+                for b in &uniform.boxes {
+                    if let Some([x, y, w, h]) = scissor(b, self.width, self.height) {
+                        pass.set_scissor_rect(x, y, w, h);
+                        pass.draw(board.clone(), 0..1);
+                    }
+                }
+            }
         }
-        encoder.copy_texture_to_buffer(
-            wgpu::TexelCopyTextureInfo {
-                texture: &self.color,
-                mip_level: 0,
-                origin: wgpu::Origin3d::ZERO,
-                aspect: wgpu::TextureAspect::All,
-            },
-            wgpu::TexelCopyBufferInfo {
-                buffer: &self.readback,
-                layout: wgpu::TexelCopyBufferLayout {
-                    offset: 0,
-                    bytes_per_row: Some(self.padded_row),
-                    rows_per_image: Some(self.height),
-                },
-            },
-            wgpu::Extent3d {
-                width: self.width,
-                height: self.height,
-                depth_or_array_layers: 1,
-            },
-        );
+        let extent = wgpu::Extent3d {
+            width: self.width,
+            height: self.height,
+            depth_or_array_layers: 1,
+        };
+        self.luma.copy(&mut encoder, extent);
+        if colour {
+            self.colour.copy(&mut encoder, extent);
+        }
         let submission = self.queue.submit([encoder.finish()]);
-        let slice = self.readback.slice(..);
+        let targets: &[&Target] = if colour {
+            &[&self.luma, &self.colour]
+        } else {
+            &[&self.luma]
+        };
         let (tx, rx) = std::sync::mpsc::channel();
-        slice.map_async(wgpu::MapMode::Read, move |r| {
-            let _ = tx.send(r);
-        });
+        for t in targets {
+            let tx = tx.clone();
+            t.readback
+                .slice(..)
+                .map_async(wgpu::MapMode::Read, move |r| {
+                    let _ = tx.send(r);
+                });
+        }
+        drop(tx);
         self.device
             .poll(wgpu::PollType::Wait {
                 submission_index: Some(submission),
                 timeout: None,
             })
             .map_err(|e| RenderError::Gpu(e.to_string()))?;
-        rx.recv()
-            .map_err(|e| RenderError::Gpu(e.to_string()))?
-            .map_err(|e| RenderError::Gpu(e.to_string()))?;
-        let mut image = RgbImage::new(self.width, self.height);
-        {
-            let data = slice
-                .get_mapped_range()
+        for _ in targets {
+            rx.recv()
+                .map_err(|e| RenderError::Gpu(e.to_string()))?
                 .map_err(|e| RenderError::Gpu(e.to_string()))?;
-            let (w, pad) = (self.width as usize, self.padded_row as usize);
-            for (y, row) in image.as_mut().chunks_exact_mut(3 * w).enumerate() {
-                let src = &data[y * pad..y * pad + 4 * w];
-                for (dst, px) in row.chunks_exact_mut(3).zip(src.chunks_exact(4)) {
-                    dst.copy_from_slice(&px[..3]);
-                }
-            }
         }
-        self.readback.unmap();
+        let mut grey = GrayImage::new(self.width, self.height);
+        let unpadded = self.luma.unpad(self.width, 1, &mut grey);
+        let colour = if colour {
+            let mut rgb = RgbImage::new(self.width, self.height);
+            let unpadded = unpadded.and_then(|()| self.colour.unpad(self.width, 3, &mut rgb));
+            self.colour.readback.unmap();
+            unpadded.map(|()| Some(rgb))
+        } else {
+            unpadded.map(|()| None)
+        };
+        self.luma.readback.unmap();
         if let Ok(mut errors) = self.errors.lock()
             && let Some(e) = errors.pop()
         {
             errors.clear();
             return Err(RenderError::Gpu(e));
         }
-        Ok(image)
+        Ok(RenderedFrame {
+            grey,
+            colour: colour?,
+        })
     }
+}
+
+/// The scissor rectangle `[x, y, width, height]` of the pixels whose centres lie in `bbox`
+/// (`[u min, v min, u max, v max]`, pixel-centre coordinates as the shader's), inside the
+/// image; `None` when empty.
+fn scissor(bbox: &[f32; 4], width: u32, height: u32) -> Option<[u32; 4]> {
+    let lo = |v: f32| v.ceil().max(0.0);
+    let hi = |v: f32, n: u32| v.floor().min(n as f32 - 1.0);
+    let (x0, y0, x1, y1) = (
+        lo(bbox[0]),
+        lo(bbox[1]),
+        hi(bbox[2], width),
+        hi(bbox[3], height),
+    );
+    (x1 >= x0 && y1 >= y0).then(|| {
+        [
+            x0 as u32,
+            y0 as u32,
+            (x1 - x0) as u32 + 1,
+            (y1 - y0) as u32 + 1,
+        ]
+    })
 }

@@ -16,7 +16,8 @@ struct Part {
     /// (position, normal) per vertex, three per triangle, collider frame.
     local: Vec<([f32; 3], [f32; 3])>,
     color: [f32; 3],
-    kind: u32,
+    /// The marker board (drawn last, then redrawn with its squares).
+    board: bool,
 }
 
 /// The scene's triangles, built once from a world's colliders; [`SceneGeometry::vertices`]
@@ -52,7 +53,7 @@ impl SceneGeometry {
             let Some((vertices, triangles)) = mesh_of(collider.shape()) else {
                 continue;
             };
-            let (color, kind) = colors.get(&body).copied().unwrap_or(([0.6, 0.6, 0.6], 0));
+            let color = colors.get(&body).copied().unwrap_or([0.6, 0.6, 0.6]);
             // The loader places URDF shapes with a pose relative to their body: keep it.
             let local_pose = collider
                 .position_wrt_parent()
@@ -76,20 +77,22 @@ impl SceneGeometry {
                 collider: handle,
                 local,
                 color,
-                kind,
+                board: body == world.scene_bodies.board,
             });
         }
-        // Draw in a fixed order: handles are allocated deterministically.
-        parts.sort_by_key(|p| p.collider.into_raw_parts());
+        // Draw in a fixed order (handles are allocated deterministically), the board last.
+        parts.sort_by_key(|p| (p.board, p.collider.into_raw_parts()));
         Self {
             parts,
             marker: MarkerModel::default(),
         }
     }
 
-    /// The triangles at the colliders' current poses (world frame), appended to `out`.
-    pub fn vertices(&self, world: &SimWorld, out: &mut Vec<Vertex>) {
+    /// The triangles at the colliders' current poses (world frame), written to `out`; returns
+    /// the range of the marker board's vertices (the last ones).
+    pub fn vertices(&self, world: &SimWorld, out: &mut Vec<Vertex>) -> std::ops::Range<u32> {
         out.clear();
+        let mut board_start = None;
         for part in &self.parts {
             let Some(collider) = world.physics.colliders.get(part.collider) else {
                 continue;
@@ -98,6 +101,9 @@ impl SceneGeometry {
                 continue;
             };
             let pose = *body.position();
+            if part.board && board_start.is_none() {
+                board_start = Some(out.len() as u32);
+            }
             for (p, n) in &part.local {
                 let q = pose * Vector::new(p[0], p[1], p[2]);
                 let m = pose.rotation * Vector::new(n[0], n[1], n[2]);
@@ -105,10 +111,11 @@ impl SceneGeometry {
                     position: [q.x, q.y, q.z],
                     normal: [m.x, m.y, m.z],
                     color: part.color,
-                    kind: part.kind,
                 });
             }
         }
+        let end = out.len() as u32;
+        board_start.unwrap_or(end)..end
     }
 
     /// The 16 square corners of the marker projected with `k` from a camera at
@@ -137,7 +144,7 @@ impl SceneGeometry {
 
 impl SimWorld {
     /// Colours (linear RGB) and shader kinds of the bodies.
-    fn body_colors(&self) -> std::collections::HashMap<RigidBodyHandle, ([f32; 3], u32)> {
+    fn body_colors(&self) -> std::collections::HashMap<RigidBodyHandle, [f32; 3]> {
         let mut colors = std::collections::HashMap::new();
         for (name, &handle) in &self.bodies {
             let c = match name.as_str() {
@@ -147,13 +154,13 @@ impl SimWorld {
                 n if n == "shoulder_link" || n.starts_with("wrist") => [0.45, 0.62, 0.8],
                 _ => [0.6, 0.62, 0.65],
             };
-            colors.insert(handle, (c, 0));
+            colors.insert(handle, c);
         }
-        colors.insert(self.scene_bodies.ground, ([0.62, 0.6, 0.56], 0));
-        colors.insert(self.scene_bodies.board, ([1.0, 1.0, 1.0], 1));
-        colors.insert(self.scene_bodies.table, ([0.25, 0.38, 0.7], 0));
+        colors.insert(self.scene_bodies.ground, [0.62, 0.6, 0.56]);
+        colors.insert(self.scene_bodies.board, [MARKER_LEVELS[0]; 3]);
+        colors.insert(self.scene_bodies.table, [0.25, 0.38, 0.7]);
         // A clear water bottle: light, as the paper's.
-        colors.insert(self.bottle, ([0.8, 0.9, 0.95], 0));
+        colors.insert(self.bottle, [0.8, 0.9, 0.95]);
         colors
     }
 }
@@ -162,7 +169,33 @@ impl SimWorld {
 pub const MARKER_LEVELS: [f32; 2] = [0.95, 0.06];
 
 impl SimWorld {
-    /// Renders what a camera at `world_from_camera` with intrinsics `k` sees of this world.
+    /// Renders what a camera at `world_from_camera` with intrinsics `k` sees of this world, read
+    /// back as `readback` asks.
+    pub fn render_view_frame(
+        &self,
+        geometry: &SceneGeometry,
+        renderer: &mut super::Renderer,
+        world_from_camera: &Isometry3<f64>,
+        k: &Intrinsics,
+        scratch: &mut Vec<Vertex>,
+        readback: super::Readback,
+    ) -> Result<super::RenderedFrame, super::RenderError> {
+        let board = geometry.vertices(self, scratch);
+        let corners =
+            geometry.marker_corners(&self.scenario.world_from_marker(), world_from_camera, k);
+        let inputs = super::FrameInputs {
+            vertices: scratch,
+            board,
+            world_from_camera: *world_from_camera,
+            intrinsics: *k,
+            marker_corners_px: corners,
+            marker_levels: MARKER_LEVELS,
+        };
+        renderer.render_frame(&inputs, readback)
+    }
+
+    /// Renders what a camera at `world_from_camera` with intrinsics `k` sees of this world, in
+    /// colour.
     pub fn render_view(
         &self,
         geometry: &SceneGeometry,
@@ -171,29 +204,34 @@ impl SimWorld {
         k: &Intrinsics,
         scratch: &mut Vec<Vertex>,
     ) -> Result<image::RgbImage, super::RenderError> {
-        geometry.vertices(self, scratch);
-        let corners =
-            geometry.marker_corners(&self.scenario.world_from_marker(), world_from_camera, k);
-        renderer.render(&super::FrameInputs {
-            vertices: scratch,
-            world_from_camera: *world_from_camera,
-            intrinsics: *k,
-            marker_corners_px: corners,
-            marker_levels: MARKER_LEVELS,
-        })
+        let frame = self.render_view_frame(
+            geometry,
+            renderer,
+            world_from_camera,
+            k,
+            scratch,
+            super::Readback::GreyAndColour,
+        )?;
+        frame
+            .colour
+            .ok_or_else(|| super::RenderError::Gpu("the colour image was not read back".into()))
+    }
+
+    /// The ground-truth pose of the eye-in-hand camera, for rendering.
+    pub(crate) fn camera_for_render(&self) -> Result<Isometry3<f64>, super::RenderError> {
+        self.true_world_from_camera()
+            .ok_or_else(|| super::RenderError::Gpu("the robot has no wrist_3_link".into()))
     }
 
     /// Renders the eye-in-hand camera's view (the ground-truth camera pose, the scenario's
-    /// intrinsics).
+    /// intrinsics) in colour.
     pub fn render_camera(
         &self,
         geometry: &SceneGeometry,
         renderer: &mut super::Renderer,
         scratch: &mut Vec<Vertex>,
     ) -> Result<image::RgbImage, super::RenderError> {
-        let camera = self
-            .true_world_from_camera()
-            .ok_or_else(|| super::RenderError::Gpu("the robot has no wrist_3_link".into()))?;
+        let camera = self.camera_for_render()?;
         self.render_view(
             geometry,
             renderer,

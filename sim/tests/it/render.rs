@@ -129,3 +129,91 @@ fn shaders_validate_with_naga() {
     }
     assert!(n >= 1, "no shaders found in {dir}");
 }
+
+fn fnv1a(bytes: &[u8]) -> u64 {
+    bytes.iter().fold(0xcbf2_9ce4_8422_2325, |h, &b| {
+        (h ^ u64::from(b)).wrapping_mul(0x0100_0000_01b3)
+    })
+}
+
+/// The colour frames of the paper's start view and of the grasp view, as hashes of their RGB
+/// bytes. The colour constants are the hashes of the frames of the renderer before it was split
+/// into two pipelines (one draw call with the marker's coverage behind a branch, 21-26 ms a
+/// frame on llvmpipe): splitting it, drawing the squares only inside their scissored boxes and
+/// reading back grey separately changed no byte. The grey constants were taken from the split
+/// renderer. llvmpipe only (another adapter rasterizes and rounds its own way).
+#[test]
+fn rendered_frames_are_unchanged() {
+    use hvs_sim::render::Readback;
+    let start = Scenario {
+        name: "start".into(),
+        ..Scenario::default()
+    };
+    let mut goal = Scenario {
+        name: "grasp".into(),
+        ..Scenario::default()
+    };
+    goal.robot.base = goal.goal.base;
+    goal.robot.joints = goal.goal.joints;
+    let mut scratch = Vec::new();
+    for (scenario, colour_hash, grey_hash) in [
+        (&start, 0x2658_21ca_d80f_4eae_u64, 0x775d_ec25_635e_35cc_u64),
+        (&goal, 0xc279_c807_1990_b38a, 0xc6d2_4b66_82e5_9ab7),
+    ] {
+        let world = SimWorld::new(scenario).unwrap();
+        let geometry = SceneGeometry::new(&world);
+        let camera = world.true_world_from_camera().unwrap();
+        let k = scenario.intrinsics();
+        // A fresh renderer, grey first: a pass with only the grey target once left it uncleared
+        // (the sky black) until a colour frame had been drawn.
+        let mut renderer = Renderer::new(1280, 720).unwrap();
+        let llvmpipe = renderer.adapter().contains("llvmpipe");
+        let grey_only = world
+            .render_view_frame(
+                &geometry,
+                &mut renderer,
+                &camera,
+                &k,
+                &mut scratch,
+                Readback::Grey,
+            )
+            .unwrap();
+        let frame = world
+            .render_view_frame(
+                &geometry,
+                &mut renderer,
+                &camera,
+                &k,
+                &mut scratch,
+                Readback::GreyAndColour,
+            )
+            .unwrap();
+        let rgb = frame.colour.unwrap();
+        assert!(grey_only.colour.is_none());
+        assert!(
+            grey_only.grey == frame.grey,
+            "{}: the grey frame depends on whether colour is read back",
+            scenario.name
+        );
+        // The grey image is the luma of the colour one (before quantization: within a level).
+        let worst = rgb
+            .pixels()
+            .zip(frame.grey.pixels())
+            .map(|(c, g)| {
+                let [r, gr, b] = c.0.map(f64::from);
+                (0.2126 * r + 0.7152 * gr + 0.0722 * b - f64::from(g.0[0])).abs()
+            })
+            .fold(0.0, f64::max);
+        assert!(
+            worst <= 1.5,
+            "{}: grey is {worst} levels off the colour's luma",
+            scenario.name
+        );
+        let (c, g) = (fnv1a(rgb.as_raw()), fnv1a(frame.grey.as_raw()));
+        eprintln!("{}: colour {c:#018x}, grey {g:#018x}", scenario.name);
+        if llvmpipe {
+            assert_eq!(c, colour_hash, "{}: colour frame changed", scenario.name);
+            assert_eq!(g, grey_hash, "{}: grey frame changed", scenario.name);
+        }
+    }
+}
