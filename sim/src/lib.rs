@@ -14,7 +14,7 @@ pub use episode::{
     Episode, EpisodeOptions, EpisodeResult, FilterStats, Method, Sample, StageTimes, Table1,
 };
 pub use error::{Error, Result};
-pub use scenario::Scenario;
+pub use scenario::{Scenario, WheelJoints};
 pub use world::SimWorld;
 
 pub mod episode;

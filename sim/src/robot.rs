@@ -15,7 +15,7 @@ impl Arm for SimWorld {
         let readings: [(f64, f64); ARM_DOF] =
             std::array::from_fn(|i| self.joint_reading(self.arm[i]));
         Ok(JointState {
-            stamp_secs: self.time_secs,
+            stamp_secs: self.time_secs(),
             positions: ArmJoints::from_fn(|i, _| readings[i].0 + noise.gaussian(std)),
             velocities: ArmJoints::from_fn(|i, _| readings[i].1),
         })

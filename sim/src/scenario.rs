@@ -90,20 +90,43 @@ pub struct CameraSetup {
     pub rate_hz: f64,
 }
 
-/// `[physics]`.
+/// `[physics]`: the rate and Rapier's solver settings. Each speed setting has a measured
+/// accuracy cost (`docs/performance.md`); the defaults keep every accuracy test green.
 #[derive(Debug, Clone, PartialEq, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct PhysicsSetup {
-    /// Physics steps per second (default: 1000).
+    /// Physics steps per second (default: 1000); a whole multiple of the control rate.
     pub rate_hz: f64,
     /// Gravity (m/s²), along −z.
     pub gravity: f64,
-    /// Rapier's internal PGS iterations (the cheap accuracy knob).
+    /// Rapier's solver substeps per step (`num_solver_iterations`) (default: 1; Rapier's own
+    /// default is 4, each costing a multibody mass-matrix update).
+    pub substeps: usize,
+    /// Rapier's internal PGS iterations per substep (default: 8).
     pub pgs_iterations: usize,
+    /// Natural frequency of contacts (Hz) (default: 100; Rapier's is 30), twice that against
+    /// fixed bodies.
+    pub contact_frequency_hz: f64,
+    /// Make the arm's URDF position limits physics constraints (default: false: the UR5's are
+    /// ±2π and each adds a constraint row; the controller guards joint limits).
+    pub arm_joint_limits: bool,
+    /// How the wheels are joined to the chassis (default: `impulse`).
+    pub wheel_joints: WheelJoints,
     /// Largest change of the commanded base speed (m/s²).
     pub base_acceleration: f64,
     /// Largest change of the commanded base turn rate (rad/s²).
     pub base_angular_acceleration: f64,
+}
+
+/// How the wheels are joined to the chassis.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum WheelJoints {
+    /// Impulse joints: each wheel its own body, outside the robot's multibody (cheaper: the
+    /// multibody's mass matrix grows with links x DOF²).
+    Impulse,
+    /// Joints of the robot's multibody (reduced coordinates: exact joint axes).
+    Multibody,
 }
 
 /// `[noise]`.
@@ -238,7 +261,11 @@ impl Default for PhysicsSetup {
         Self {
             rate_hz: 1000.0,
             gravity: 9.81,
-            pgs_iterations: 4,
+            substeps: 1,
+            pgs_iterations: 8,
+            contact_frequency_hz: 100.0,
+            arm_joint_limits: false,
+            wheel_joints: WheelJoints::Impulse,
             base_acceleration: 1.5,
             base_angular_acceleration: 3.0,
         }
@@ -376,8 +403,20 @@ impl Scenario {
                 format!("must be >= 0, got {}", self.physics.gravity),
             );
         }
-        if self.physics.pgs_iterations == 0 {
-            return fail("physics", "pgs_iterations", "must be at least 1".into());
+        for (key, n) in [
+            ("substeps", self.physics.substeps),
+            ("pgs_iterations", self.physics.pgs_iterations),
+        ] {
+            if !(1..=64).contains(&n) {
+                return fail("physics", key, format!("must be 1 to 64, got {n}"));
+            }
+        }
+        if !positive(self.physics.contact_frequency_hz) {
+            return fail(
+                "physics",
+                "contact_frequency_hz",
+                format!("must be > 0, got {}", self.physics.contact_frequency_hz),
+            );
         }
         for (key, v) in [
             ("base_acceleration", self.physics.base_acceleration),

@@ -64,7 +64,7 @@ fn arm_tracks_joint_velocity_commands_under_gravity() {
 
 /// The state after 10 s of the run below, on x86-64 with this Rapier version. A change of the
 /// world, the robot model or Rapier changes it: check the other tests, then update it.
-const GOLDEN_CHECKSUM: u64 = 0xd8d9_e04c_bd4a_3421;
+const GOLDEN_CHECKSUM: u64 = 0xeb09_ba39_1722_9aa4;
 
 /// Same scenario, same seed: bit-identical state after 10 s, equal to the golden checksum.
 #[test]
