@@ -424,10 +424,12 @@ impl Renderer {
                         attributes: &attributes,
                     })],
                 },
-                // Parry's meshes wind counter-clockwise seen from outside; the OpenCV-to-NDC
-                // projection flips y (a reflection), so outside faces arrive clockwise.
+                // Parry's meshes wind counter-clockwise seen from outside. Seen by the camera,
+                // an outside face winds counter-clockwise with the image's y up, clockwise in
+                // pixel coordinates (y down); the projection maps pixel y down to NDC y up, so
+                // it arrives counter-clockwise in NDC, where wgpu decides the facing.
                 primitive: wgpu::PrimitiveState {
-                    front_face: wgpu::FrontFace::Cw,
+                    front_face: wgpu::FrontFace::Ccw,
                     cull_mode: Some(wgpu::Face::Back),
                     ..Default::default()
                 },

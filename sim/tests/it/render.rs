@@ -136,12 +136,15 @@ fn fnv1a(bytes: &[u8]) -> u64 {
     })
 }
 
-/// The colour frames of the paper's start view and of the grasp view, as hashes of their RGB
-/// bytes. The colour constants are the hashes of the frames of the renderer before it was split
-/// into two pipelines (one draw call with the marker's coverage behind a branch, 21-26 ms a
-/// frame on llvmpipe): splitting it, drawing the squares only inside their scissored boxes and
-/// reading back grey separately changed no byte. The grey constants were taken from the split
-/// renderer. llvmpipe only (another adapter rasterizes and rounds its own way).
+/// The colour and grey frames of the paper's start view and of the grasp view, as hashes of
+/// their bytes, so that a change of the renderer that changes a pixel is seen.
+///
+/// History: splitting the renderer into two pipelines (the marker's coverage had been behind a
+/// branch every fragment paid for, 21-26 ms a frame on llvmpipe), drawing the squares only inside
+/// their scissored boxes and reading back grey separately changed no byte of the colour frames
+/// (their hashes were then 0x265821cad80f4eae and 0xc279c8071990b38a, the old renderer's). The
+/// winding fix of `back_faces_are_culled` then changed them to the constants below. llvmpipe
+/// only (another adapter rasterizes and rounds its own way).
 #[test]
 fn rendered_frames_are_unchanged() {
     use hvs_sim::render::Readback;
@@ -157,8 +160,8 @@ fn rendered_frames_are_unchanged() {
     goal.robot.joints = goal.goal.joints;
     let mut scratch = Vec::new();
     for (scenario, colour_hash, grey_hash) in [
-        (&start, 0x2658_21ca_d80f_4eae_u64, 0x775d_ec25_635e_35cc_u64),
-        (&goal, 0xc279_c807_1990_b38a, 0xc6d2_4b66_82e5_9ab7),
+        (&start, 0x7022_d313_1789_05c2_u64, 0x8c89_0b5f_b83e_5ee4_u64),
+        (&goal, 0xecbf_d0e9_2361_71f8, 0x4e61_b42f_493a_dcec),
     ] {
         let world = SimWorld::new(scenario).unwrap();
         let geometry = SceneGeometry::new(&world);
@@ -216,4 +219,39 @@ fn rendered_frames_are_unchanged() {
             assert_eq!(g, grey_hash, "{}: grey frame changed", scenario.name);
         }
     }
+}
+
+/// Faces are culled by the side they face: from inside the table nothing of it is drawn, from
+/// in front of it the table fills the middle of the view.
+///
+/// Regression: the front-face winding was inverted, so every solid was drawn by its inner faces
+/// (the far walls of the ground box showed as steps at the horizon); with flat, two-sided
+/// shading no other test could tell.
+#[test]
+fn back_faces_are_culled() {
+    let scenario = Scenario::default();
+    let world = SimWorld::new(&scenario).unwrap();
+    let geometry = SceneGeometry::new(&world);
+    let k = Intrinsics::new(300.0, 300.0, 160.0, 120.0, 320, 240).unwrap();
+    let mut renderer = Renderer::new(k.width, k.height).unwrap();
+    let mut scratch = Vec::new();
+    let [tx, ty] = scenario.table.centre;
+    let centre = Vector3::new(tx, ty, scenario.table.size[2] / 2.0);
+    let blue = |img: &image::RgbImage| {
+        let px = img.get_pixel(k.width / 2, k.height / 2).0.map(i32::from);
+        px[2] > px[0] + 40
+    };
+    let inside = look_at(centre, centre + Vector3::new(0.0, 1.0, 0.0), 0.0);
+    let img = world
+        .render_view(&geometry, &mut renderer, &inside, &k, &mut scratch)
+        .unwrap();
+    assert!(
+        !blue(&img),
+        "from inside, the table's inner faces were drawn"
+    );
+    let front = look_at(centre - Vector3::new(0.0, 1.5, 0.0), centre, 0.0);
+    let img = world
+        .render_view(&geometry, &mut renderer, &front, &k, &mut scratch)
+        .unwrap();
+    assert!(blue(&img), "from in front, the table was not drawn");
 }
