@@ -36,54 +36,47 @@ impl Noise {
     }
 }
 
-/// Image sensor noise: near-Gaussian deviates of a given standard deviation, rounded to whole
-/// grey levels, independent from pixel to pixel and from frame to frame.
+/// Image sensor noise: Gaussian deviates of a given standard deviation, rounded to whole grey
+/// levels, independent from pixel to pixel within a frame.
 ///
-/// Each pixel's deviate is the Irwin-Hall sum of the four bytes of a 32-bit hash of (frame seed,
-/// pixel index), centred and scaled: its distribution has the requested standard deviation,
-/// excess kurtosis -0.3 (a Gaussian's is 0) and is bounded at ±3.45 σ. No table lookups and no
-/// carried state: about 1 ms per 1280x720 frame on baseline x86-64 (0.3 ms where the compiler may
-/// use AVX2), where drawing Box-Muller deviates through a table cost 3 ms.
+/// The deviates are drawn once (Box-Muller, 2²¹ of them, about 20 ms); each frame adds a
+/// contiguous window of that sequence starting at a random offset, wrapping around. Adding a
+/// contiguous slice vectorizes (about 0.1 ms per 1280x720 frame, where drawing a deviate per pixel
+/// cost 1-3 ms). Two frames' windows almost never start at the same offset, so a pixel's values
+/// in successive frames are independent draws; what two frames share is the same pattern
+/// shifted, which nothing that reads one frame at a time can see.
 #[derive(Debug, Clone)]
 pub struct ImageNoise {
     rng: Noise,
-    /// Grey levels per unit of the centred byte sum, in 1/65536.
-    scale_q16: i32,
+    table: Vec<i8>,
 }
 
-/// Standard deviation of the sum of four independent uniform bytes: sqrt(4 (256² − 1) / 12).
-const BYTE_SUM_STD: f32 = 147.800_54;
-
-/// A 32-bit integer hash with good avalanche (Wellons' "lowbias32").
-fn hash32(mut x: u32) -> u32 {
-    x ^= x >> 16;
-    x = x.wrapping_mul(0x7feb_352d);
-    x ^= x >> 15;
-    x = x.wrapping_mul(0x846c_a68b);
-    x ^ (x >> 16)
-}
+/// Length of the precomputed sequence (larger than a 1280x720 frame).
+const TABLE_LEN: usize = 1 << 21;
 
 impl ImageNoise {
-    /// Noise of standard deviation `std` grey levels, seeded.
+    /// Noise of standard deviation `std` grey levels (deviates beyond ±127 levels are clamped),
+    /// seeded.
     pub fn new(std: f64, seed: u64) -> Self {
-        Self {
-            rng: Noise::new(seed ^ 0x1234_5678_9ABC_DEF0),
-            scale_q16: (std / f64::from(BYTE_SUM_STD) * 65536.0).round() as i32,
-        }
+        let mut rng = Noise::new(seed ^ 0x1234_5678_9ABC_DEF0);
+        let table = (0..TABLE_LEN)
+            .map(|_| rng.gaussian(std).round().clamp(-127.0, 127.0) as i8)
+            .collect();
+        Self { rng, table }
     }
 
     /// Adds noise to every byte of `pixels`, saturating at 0 and 255.
     pub fn apply(&mut self, pixels: &mut [u8]) {
-        let frame = self.rng.next_u64();
-        let (key, offset) = (frame as u32, (frame >> 32) as u32);
-        let scale = self.scale_q16;
-        // Integer arithmetic only (a float `round` is a library call per pixel without SSE4.1).
-        for (i, p) in (0u32..).zip(pixels.iter_mut()) {
-            let h = hash32(i.wrapping_add(offset) ^ key);
-            let sum = (h & 0xFF) + ((h >> 8) & 0xFF) + ((h >> 16) & 0xFF) + (h >> 24);
-            // Rounded to the nearest level (halves up): floor(x + 1/2) in 16.16 fixed point.
-            let n = ((sum as i32 - 510) * scale + 0x8000) >> 16;
-            *p = (i32::from(*p) + n).clamp(0, 255) as u8;
+        let mut offset = (self.rng.next_u64() % TABLE_LEN as u64) as usize;
+        let mut rest = pixels;
+        while !rest.is_empty() {
+            let n = rest.len().min(TABLE_LEN - offset);
+            let (head, tail) = rest.split_at_mut(n);
+            for (p, &d) in head.iter_mut().zip(&self.table[offset..offset + n]) {
+                *p = (i16::from(*p) + i16::from(d)).clamp(0, 255) as u8;
+            }
+            rest = tail;
+            offset = 0;
         }
     }
 }
@@ -117,5 +110,10 @@ mod tests {
         let same = a.iter().zip(&b).filter(|(x, y)| x == y).count() as f64 / a.len() as f64;
         // Two independent draws agree on about 13 % of pixels at σ = 3, not on all of them.
         assert!(same < 0.2, "frames share {same} of their noise");
+        // A frame larger than the sequence wraps around it.
+        let mut big = vec![128u8; TABLE_LEN + TABLE_LEN / 2];
+        noise.apply(&mut big);
+        let (mean, std) = stats(&big);
+        assert!((mean - 128.0).abs() < 0.05 && (std - expected).abs() < 0.03);
     }
 }

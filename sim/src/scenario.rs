@@ -438,6 +438,16 @@ impl Scenario {
                 return fail("noise", key, format!("must be >= 0, got {v}"));
             }
         }
+        if self.noise.image_std > 40.0 {
+            return fail(
+                "noise",
+                "image_std",
+                format!(
+                    "must be at most 40 grey levels, got {}",
+                    self.noise.image_std
+                ),
+            );
+        }
         if !finite(&self.marker.centre) || self.marker.centre[2] <= 0.0 {
             return fail(
                 "marker",

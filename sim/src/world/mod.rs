@@ -127,6 +127,11 @@ impl SimWorld {
         }
     }
 
+    /// The physics step (s): `1 / [physics] rate_hz`.
+    pub fn step_secs(&self) -> f64 {
+        self.dt_secs
+    }
+
     /// Simulated time (s): the number of steps times the step, so that a clock configured in
     /// decimals stays exact in them (no accumulated rounding).
     pub fn time_secs(&self) -> f64 {

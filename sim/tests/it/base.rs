@@ -3,10 +3,20 @@ use hvs_control::robot::{MobileBase, Robot};
 use hvs_sim::{Scenario, SimWorld};
 
 /// Following a (v, ω) profile (straight, arc, spin in place, stop), the base stays on the ideal
-/// unicycle driven by the same (rate-limited) command, and does not slide sideways.
+/// unicycle driven by the same (rate-limited) command, and does not slide sideways: at the
+/// default 1 kHz and at the coarsest rate the accuracy tests allow.
 #[test]
 fn base_follows_an_ideal_unicycle() {
-    let mut world = SimWorld::new(&Scenario::default()).unwrap();
+    for (rate_hz, substeps) in crate::PHYSICS {
+        follows_an_ideal_unicycle(rate_hz, substeps);
+    }
+}
+
+fn follows_an_ideal_unicycle(rate_hz: f64, substeps: usize) {
+    let mut scenario = Scenario::default();
+    scenario.physics.rate_hz = rate_hz;
+    scenario.physics.substeps = substeps;
+    let mut world = SimWorld::new(&scenario).unwrap();
     world.step_for(0.5); // settle on the wheels
     let start = world.true_base_pose();
     let mut ideal = start;
@@ -15,7 +25,7 @@ fn base_follows_an_ideal_unicycle() {
         world.scenario().physics.base_angular_acceleration,
     );
     let (mut v, mut w) = (0.0f64, 0.0f64);
-    let dt = 1e-3;
+    let dt = world.step_secs();
     let profile = [
         (0.4, 0.0, 3.0),
         (0.3, 0.4, 3.0),
@@ -40,7 +50,7 @@ fn base_follows_an_ideal_unicycle() {
     let odo = world.odometry().unwrap().pose;
     let truth = world.true_base_pose();
     eprintln!(
-        "base vs ideal unicycle over 10 s: {:.2} mm, {:.3} deg; lateral speed <= {:.2} mm/s; odometry off by {:.2} mm",
+        "{rate_hz} Hz: base vs ideal unicycle over 10 s: {:.2} mm, {:.3} deg; lateral speed <= {:.2} mm/s; odometry off by {:.2} mm",
         worst_pos * 1e3,
         worst_yaw.to_degrees(),
         worst_lateral * 1e3,
@@ -48,9 +58,12 @@ fn base_follows_an_ideal_unicycle() {
     );
     assert!(
         worst_pos < 0.01 && worst_yaw < 1f64.to_radians(),
-        "{worst_pos} m, {worst_yaw} rad"
+        "{rate_hz} Hz: {worst_pos} m, {worst_yaw} rad"
     );
-    assert!(worst_lateral < 0.01, "lateral speed {worst_lateral} m/s");
+    assert!(
+        worst_lateral < 0.01,
+        "{rate_hz} Hz: lateral speed {worst_lateral} m/s"
+    );
     let _ = BasePose::default();
     world.stop().unwrap();
 }

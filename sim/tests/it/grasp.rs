@@ -9,7 +9,15 @@ use nalgebra::{Matrix6, Vector6};
 /// nothing of the robot may touch the table on the way.
 #[test]
 fn scripted_grasp_lifts_the_bottle() {
+    for (rate_hz, substeps) in crate::PHYSICS {
+        scripted_grasp(rate_hz, substeps);
+    }
+}
+
+fn scripted_grasp(rate_hz: f64, substeps: usize) {
     let mut scenario = Scenario::default();
+    scenario.physics.rate_hz = rate_hz;
+    scenario.physics.substeps = substeps;
     // The default scene's grasp configuration, 0.15 m back (the pre-grasp pose the servo loop
     // reaches first): the bottle is gripped at mid-height, 0.65 m.
     let goal = scenario.goal.base;
@@ -23,7 +31,7 @@ fn scripted_grasp_lifts_the_bottle() {
     let mut t = 0.0;
     while world.true_world_from_gripper().unwrap().translation.y < bottle_y - 0.004 {
         world.step();
-        t += 1e-3;
+        t += world.step_secs();
         assert!(t < 5.0, "approach did not reach the bottle");
     }
     world.stop().unwrap();
@@ -43,10 +51,10 @@ fn scripted_grasp_lifts_the_bottle() {
     );
     assert!(
         (opening - 2.0 * scenario.bottle.radius).abs() < 0.005,
-        "fingers did not close on the bottle"
+        "{rate_hz} Hz: fingers did not close on the bottle"
     );
     // Lift 6 cm straight up with the arm alone (the arm columns of the global Jacobian).
-    for _ in 0..1500 {
+    for _ in 0..(1.5 * rate_hz).round() as usize {
         let k = world.model().kinematics(
             &world.true_base_pose(),
             &world.joint_state().unwrap().positions,
@@ -65,15 +73,15 @@ fn scripted_grasp_lifts_the_bottle() {
     let tcp = world.true_world_from_gripper().unwrap().translation.vector;
     let offset = (world.bottle_pose().translation.vector - tcp).norm();
     eprintln!(
-        "after lifting: bottle {clearance:.4} m above the table, {offset:.4} m from the tool centre point"
+        "{rate_hz} Hz: after lifting: bottle {clearance:.4} m above the table, {offset:.4} m from the tool centre point"
     );
     assert!(
         clearance > 0.04,
-        "bottle not lifted: clearance {clearance} m"
+        "{rate_hz} Hz: bottle not lifted: clearance {clearance} m"
     );
     assert!(
         offset < 0.02,
-        "bottle slipped: {offset} m from the tool centre point"
+        "{rate_hz} Hz: bottle slipped: {offset} m from the tool centre point"
     );
     let _ = BasePose::default();
 }

@@ -37,29 +37,41 @@ fn urdf_kinematics_agree_with_rapier_link_poses() {
     );
 }
 
-/// Joint velocity commands are tracked under gravity at 1 kHz.
+/// Joint velocity commands are tracked under gravity, at 1 kHz and at the coarsest rate.
 #[test]
 fn arm_tracks_joint_velocity_commands_under_gravity() {
-    let mut world = SimWorld::new(&Scenario::default()).unwrap();
+    for (rate_hz, substeps) in crate::PHYSICS {
+        arm_tracks(rate_hz, substeps);
+    }
+}
+
+fn arm_tracks(rate_hz: f64, substeps: usize) {
+    let mut scenario = Scenario::default();
+    scenario.physics.rate_hz = rate_hz;
+    scenario.physics.substeps = substeps;
+    let mut world = SimWorld::new(&scenario).unwrap();
     let target = ArmJoints::from([0.2, -0.15, 0.25, -0.3, 0.2, 0.5]);
     world.command_joint_velocities(&target).unwrap();
     world.step_for(0.3);
     let mut worst = 0.0f64;
-    for _ in 0..500 {
+    for _ in 0..(0.5 * rate_hz).round() as usize {
         world.step();
         let v = world.joint_state().unwrap().velocities;
         worst = worst.max((v - target).amax());
     }
-    eprintln!("worst joint velocity error in steady state {worst:.2e} rad/s");
-    assert!(worst < 1e-3, "joint velocity error {worst} rad/s");
+    eprintln!("{rate_hz} Hz: worst joint velocity error in steady state {worst:.2e} rad/s");
+    assert!(
+        worst < 1e-3,
+        "{rate_hz} Hz: joint velocity error {worst} rad/s"
+    );
     // Zero command holds the arm against gravity.
     world.command_joint_velocities(&ArmJoints::zeros()).unwrap();
     world.step_for(0.2);
     let q0 = world.true_joint_positions();
     world.step_for(2.0);
     let drift = (world.true_joint_positions() - q0).amax();
-    eprintln!("joint drift holding still for 2 s: {drift:.2e} rad");
-    assert!(drift < 2e-3, "arm sags by {drift} rad");
+    eprintln!("{rate_hz} Hz: joint drift holding still for 2 s: {drift:.2e} rad");
+    assert!(drift < 2e-3, "{rate_hz} Hz: arm sags by {drift} rad");
 }
 
 /// The state after 10 s of the run below, on x86-64 with this Rapier version. A change of the
