@@ -6,7 +6,13 @@ use clap::{Args, Parser, Subcommand};
 
 /// Whole-body hybrid visual servoing of a mobile manipulator (Li & Xiong 2020).
 #[derive(Debug, Parser)]
-#[command(name = "hvs", version, about, long_about = None)]
+#[command(
+    name = "hvs",
+    version,
+    about,
+    long_about = None,
+    after_help = "Exit status: 0 success; 1 an episode failed (hvs run, hvs compare); 2 bad input or a set-up error."
+)]
 pub struct Cli {
     /// What to do.
     #[command(subcommand)]
@@ -25,10 +31,17 @@ pub enum Command {
     /// Servo a free-flying camera on four points (IBVS, PBVS or HVS), as ViSP's vpSimulatorCamera.
     ServoCamera(ServoCameraArgs),
     /// Run one episode on the simulator: servo the robot to the bottle, grasp and lift it.
+    #[command(after_help = EXIT_STATUS_RUN)]
     Run(RunArgs),
     /// Run IBVS, PBVS and HVS from the same start and print the paper's Table 1.
+    #[command(after_help = EXIT_STATUS_COMPARE)]
     Compare(CompareArgs),
 }
+
+const EXIT_STATUS_RUN: &str = "Exit status: 0 the grasp pose was reached and the bottle is held; \
+1 the episode failed (files are still written); 2 bad input or a set-up error (nothing run).";
+const EXIT_STATUS_COMPARE: &str = "Exit status: 0 every law reached the grasp pose and holds the \
+bottle; 1 a law failed (all files are still written); 2 bad input or a set-up error.";
 
 /// `hvs run`.
 #[derive(Debug, Args)]

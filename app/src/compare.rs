@@ -9,9 +9,10 @@ use hvs_sim::{EpisodeOptions, EpisodeResult, Method, Table1};
 use indicatif::MultiProgress;
 use serde_json::{Value, json};
 
+use crate::Outcome;
 use crate::cli::CompareArgs;
 use crate::plots;
-use crate::run::{RUN_FILES, prepare_dir, progress_bar, run_episode, write_outputs};
+use crate::run::{RUN_FILES, prepare_dir, progress_bar, run_episode, succeeded, write_outputs};
 use crate::snapshot::load_scenario;
 
 /// The files `hvs compare` writes beside the per-method directories.
@@ -154,7 +155,7 @@ pub fn table(results: &[EpisodeResult]) -> String {
 }
 
 /// Runs `hvs compare`.
-pub fn run(args: &CompareArgs, out: &mut dyn Write) -> anyhow::Result<()> {
+pub fn run(args: &CompareArgs, out: &mut dyn Write) -> anyhow::Result<Outcome> {
     let scenario = load_scenario(args.scenario.as_deref())?;
     let dir = args
         .out
@@ -211,5 +212,17 @@ pub fn run(args: &CompareArgs, out: &mut dyn Write) -> anyhow::Result<()> {
         write!(out, "{}", table(&results))?;
         writeln!(out, "wrote {} and the overlay figures", path.display())?;
     }
-    Ok(())
+    let failed: Vec<&str> = results
+        .iter()
+        .filter(|r| !succeeded(r))
+        .map(|r| r.method.name())
+        .collect();
+    if failed.is_empty() {
+        Ok(Outcome::Success)
+    } else {
+        if !args.json {
+            writeln!(out, "failed: {}", failed.join(", "))?;
+        }
+        Ok(Outcome::Failed)
+    }
 }

@@ -15,13 +15,38 @@ pub mod run;
 pub mod servo_camera;
 pub mod snapshot;
 
+/// How a command that ran to its end went: what the exit code says (an error, bad input or a
+/// set-up failure, is the other outcome).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Outcome {
+    /// Everything asked for succeeded (exit code 0).
+    Success,
+    /// It ran and wrote its files, but an episode failed: the grasp pose was not reached or the
+    /// bottle not held (exit code 1).
+    Failed,
+}
+
+impl Outcome {
+    /// The process exit code: 0 success, 1 a failed episode (2 is for errors).
+    pub fn exit_code(self) -> u8 {
+        match self {
+            Self::Success => 0,
+            Self::Failed => 1,
+        }
+    }
+}
+
+/// The exit code of an error: bad input or a set-up failure.
+pub const ERROR_EXIT_CODE: u8 = 2;
+
 /// Runs one parsed command line.
-pub fn run(cli: &cli::Cli, out: &mut dyn Write) -> anyhow::Result<()> {
+pub fn run(cli: &cli::Cli, out: &mut dyn Write) -> anyhow::Result<Outcome> {
+    let done = |r: anyhow::Result<()>| r.map(|()| Outcome::Success);
     match &cli.command {
-        cli::Command::Inspect(args) => inspect::run(args, out),
-        cli::Command::Detect(args) => detect::run(args, out),
-        cli::Command::Snapshot(args) => snapshot::run(args, out),
-        cli::Command::ServoCamera(args) => servo_camera::run(args, out),
+        cli::Command::Inspect(args) => done(inspect::run(args, out)),
+        cli::Command::Detect(args) => done(detect::run(args, out)),
+        cli::Command::Snapshot(args) => done(snapshot::run(args, out)),
+        cli::Command::ServoCamera(args) => done(servo_camera::run(args, out)),
         cli::Command::Run(args) => run::run(args, out),
         cli::Command::Compare(args) => compare::run(args, out),
     }

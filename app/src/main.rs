@@ -10,14 +10,14 @@ fn main() -> ExitCode {
     let stdout = std::io::stdout();
     let mut out = stdout.lock();
     match hvs::run(&cli, &mut out) {
-        Ok(()) => {
+        Ok(outcome) => {
             let _ = out.flush();
-            ExitCode::SUCCESS
+            ExitCode::from(outcome.exit_code())
         }
         Err(e) => {
             let _ = out.flush();
             eprintln!("hvs: error: {e:#}");
-            ExitCode::FAILURE
+            ExitCode::from(hvs::ERROR_EXIT_CODE)
         }
     }
 }

@@ -10,6 +10,7 @@ use hvs_sim::{Episode, EpisodeOptions, EpisodeResult, Method, Scenario};
 use indicatif::{ProgressBar, ProgressStyle};
 use serde_json::{Value, json};
 
+use crate::Outcome;
 use crate::cli::{LawName, RunArgs};
 use crate::frames::{FrameWriter, check_new_file};
 use crate::plots;
@@ -99,8 +100,13 @@ pub fn run_episode(
     Ok(episode.finish())
 }
 
+/// Whether an episode did what it is for: the grasp pose reached and the bottle held.
+pub fn succeeded(r: &EpisodeResult) -> bool {
+    r.converged && r.grasped && r.gripper_holding
+}
+
 /// Runs `hvs run`.
-pub fn run(args: &RunArgs, out: &mut dyn Write) -> anyhow::Result<()> {
+pub fn run(args: &RunArgs, out: &mut dyn Write) -> anyhow::Result<Outcome> {
     let scenario = load_scenario(args.scenario.as_deref())?;
     let method = Method::from(args.method);
     let dir = args
@@ -131,7 +137,11 @@ pub fn run(args: &RunArgs, out: &mut dyn Write) -> anyhow::Result<()> {
     let result = run_episode(&scenario, options, &bar, frames.as_mut())?;
     write_outputs(&dir, &scenario, &result, options)?;
     write_result(out, &result, &dir, frames.as_ref())?;
-    Ok(())
+    Ok(if succeeded(&result) {
+        Outcome::Success
+    } else {
+        Outcome::Failed
+    })
 }
 
 fn write_result(
@@ -193,6 +203,8 @@ pub fn summary(scenario: &Scenario, r: &EpisodeResult, options: EpisodeOptions) 
         "final_true_position_error_m": last.map(|s| s.true_distance),
         "failure": r.failure,
         "simulated_s": r.samples.last().map(|s| s.t),
+        "periods_coasted": r.servo_samples().iter().filter(|s| s.coasting).count(),
+        "periods_without_marker": r.servo_samples().iter().filter(|s| !s.marker_visible).count(),
         "kalman_filter": r.filter_stats(),
         "timing_s": {
             "physics": r.timing.physics,
@@ -225,7 +237,8 @@ pub fn csv(r: &EpisodeResult) -> String {
          est_gripper_x,est_gripper_y,est_gripper_z,raw_gripper_x,raw_gripper_y,raw_gripper_z,\
          cmd_q1,cmd_q2,cmd_q3,cmd_q4,cmd_q5,cmd_q6,cmd_omega,cmd_v,\
          u1,v1,u2,v2,u3,v3,u4,v4,ud1,vd1,ud2,vd2,ud3,vd3,ud4,vd4,\
-         pos_error,rot_error,pixel_error,marker_visible,true_distance,lyapunov,base_speed\n",
+         pos_error,rot_error,pixel_error,marker_visible,true_distance,lyapunov,base_speed,\
+         coasting,frame_age\n",
     );
     for x in &r.samples {
         let _ = write!(s, "{},{}", x.t, x.phase.name());
@@ -256,6 +269,12 @@ pub fn csv(r: &EpisodeResult) -> String {
         for v in [x.true_distance, x.lyapunov, x.base_speed] {
             csv_number(&mut s, v);
         }
+        let _ = write!(s, ",{}", u8::from(x.coasting));
+        // A difference of two exact clock readings, shown to the microsecond.
+        csv_number(
+            &mut s,
+            x.frame_age.map_or(f64::NAN, |a| (a * 1e6).round() / 1e6),
+        );
         s.push('\n');
     }
     s

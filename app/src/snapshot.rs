@@ -4,7 +4,7 @@ use std::io::Write;
 
 use anyhow::Context;
 use hvs_control::vision::MarkerModel;
-use hvs_sim::render::{Renderer, SceneGeometry};
+use hvs_sim::render::SceneGeometry;
 use hvs_sim::{Scenario, SimWorld};
 use nalgebra::Point3;
 use serde_json::json;
@@ -29,7 +29,7 @@ pub fn run(args: &SnapshotArgs, out: &mut dyn Write) -> anyhow::Result<()> {
     let world = SimWorld::new(&scenario)?;
     let geometry = SceneGeometry::new(&world);
     let k = scenario.intrinsics();
-    let mut renderer = Renderer::new(k.width, k.height)?;
+    let mut renderer = scenario.renderer()?;
     let image = world.render_camera(&geometry, &mut renderer, &mut Vec::new())?;
     image
         .save(&args.out)

@@ -287,3 +287,85 @@ fn no_adapter_is_a_clear_error() {
     );
     assert!(!out.exists());
 }
+
+fn temp_dir(name: &str) -> std::path::PathBuf {
+    let d = std::env::temp_dir().join(format!("hvs-cli-{}-{name}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&d);
+    std::fs::create_dir_all(&d).unwrap();
+    d
+}
+
+/// The exit codes of `hvs run` and `hvs compare`, through the binary: 0 when the episode grasps,
+/// 1 when it fails (its files still written), 2 for bad input (nothing written).
+#[test]
+fn run_and_compare_exit_codes_say_how_the_episode_went() {
+    let dir = temp_dir("exit");
+    let s = |p: &std::path::Path| p.display().to_string();
+
+    let out = dir.join("ok");
+    let o = hvs(&["run", "--out", &s(&out)]);
+    assert_eq!(o.status.code(), Some(0), "{}", stderr(&o));
+    assert!(String::from_utf8_lossy(&o.stdout).contains("bottle grasped"));
+
+    let short = dir.join("short.toml");
+    std::fs::write(&short, "[servo]\ntimeout = 1.0\n").unwrap();
+    let out = dir.join("failed");
+    let o = hvs(&["run", &s(&short), "--out", &s(&out)]);
+    assert_eq!(o.status.code(), Some(1), "{}", stderr(&o));
+    assert!(out.join("summary.json").exists() && out.join("run.csv").exists());
+
+    let out = dir.join("compare");
+    let o = hvs(&["compare", &s(&short), "--out", &s(&out)]);
+    assert_eq!(o.status.code(), Some(1), "{}", stderr(&o));
+    assert!(String::from_utf8_lossy(&o.stdout).contains("failed: ibvs, pbvs, hvs"));
+    for m in ["ibvs", "pbvs", "hvs"] {
+        assert!(out.join(m).join("summary.json").exists(), "{m}");
+    }
+    assert!(out.join("comparison.json").exists());
+
+    let bad = dir.join("bad.toml");
+    std::fs::write(&bad, "[physics]\nrate_hz = 333\n").unwrap();
+    let out = dir.join("bad");
+    let o = hvs(&["run", &s(&bad), "--out", &s(&out)]);
+    assert_eq!(o.status.code(), Some(2));
+    assert_clean_error(&o, "line 2, key `physics.rate_hz`");
+    assert!(!out.exists(), "a refused scenario wrote {}", out.display());
+}
+
+/// Settings that cannot work are refused when the scenario is read, with file, line and key.
+#[test]
+fn impossible_settings_are_refused_with_file_line_and_key() {
+    let dir = temp_dir("settings");
+    for (text, needle) in [
+        (
+            "[physics]\nrate_hz = 333\n",
+            "whole multiple of the control rate 10 Hz",
+        ),
+        ("[physics]\nrate_hz = 1e9\n", "must be 10 to 20000 Hz"),
+        (
+            "[camera]\nsize = [100000, 100000]\n",
+            "line 2, key `camera.size`: at most 16384 px",
+        ),
+        (
+            "[camera]\nrate_hz = 5000.0\n",
+            "key `camera.rate_hz`: must be > 0 and at most the physics rate",
+        ),
+        (
+            "[camera]\ndrop_probability = 1.5\n",
+            "key `camera.drop_probability`",
+        ),
+        ("[servo]\nperiod = 0.0\n", "key `servo.period`"),
+    ] {
+        let file = dir.join("s.toml");
+        std::fs::write(&file, text).unwrap();
+        let o = hvs(&[
+            "run",
+            &file.display().to_string(),
+            "--out",
+            "/nonexistent/x",
+        ]);
+        assert_eq!(o.status.code(), Some(2), "{text}");
+        assert_clean_error(&o, needle);
+        assert_clean_error(&o, "s.toml");
+    }
+}

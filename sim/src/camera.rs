@@ -31,11 +31,12 @@ impl std::fmt::Debug for SimCamera {
 }
 
 impl SimCamera {
-    /// A camera for `world` with its scenario's intrinsics.
-    pub fn new(world: &SimWorld) -> Result<Self, RenderError> {
+    /// A camera for `world` with its scenario's intrinsics (an image larger than the adapter can
+    /// draw is an error naming the scenario's `[camera] size`).
+    pub fn new(world: &SimWorld) -> crate::Result<Self> {
         let intrinsics = world.scenario().intrinsics();
         Ok(Self {
-            renderer: Renderer::new(intrinsics.width, intrinsics.height)?,
+            renderer: world.scenario().renderer()?,
             geometry: SceneGeometry::new(world),
             scratch: Vec::new(),
             intrinsics,

@@ -18,6 +18,7 @@ use serde::Serialize;
 
 use crate::camera::SimCamera;
 use crate::error::Result;
+use crate::noise::Noise;
 use crate::scenario::Scenario;
 use crate::world::SimWorld;
 
@@ -149,6 +150,10 @@ pub struct Sample {
     pub true_distance: f64,
     /// Whether the marker was detected this period.
     pub marker_visible: bool,
+    /// Whether the loop servoed on its filter's prediction this period (no measurement).
+    pub coasting: bool,
+    /// Age of the frame measured this period (s).
+    pub frame_age: Option<f64>,
 }
 
 /// The whole episode.
@@ -184,8 +189,12 @@ pub struct Episode {
     camera: SimCamera,
     task: GraspTask,
     options: EpisodeOptions,
-    period: f64,
-    next_frame: f64,
+    /// Physics steps per control period.
+    steps_per_period: u64,
+    /// The index of the next frame the camera exposes (frame k at k / rate_hz).
+    next_frame: u64,
+    /// Decides which frames are lost on the way (`[camera] drop_probability`).
+    drops: Noise,
     timing: StageTimes,
     samples: Vec<Sample>,
     pre_grasp_secs: Option<f64>,
@@ -224,6 +233,8 @@ impl Episode {
         let mut config = ServoConfig::paper(limits);
         config.law = options.method.law(scenario);
         config.period_secs = s.period;
+        config.coast_secs = s.coast;
+        config.max_frame_age_secs = 2.0 * s.period;
         if !options.kalman {
             config.kalman = None;
         }
@@ -238,8 +249,9 @@ impl Episode {
             camera,
             task,
             options,
-            period: s.period,
-            next_frame: 0.0,
+            steps_per_period: (s.period * scenario.physics.rate_hz).round() as u64,
+            next_frame: 0,
+            drops: Noise::new(scenario.noise.seed ^ 0x0d50_f2a3_e7c1_9b64),
             timing: StageTimes::default(),
             samples: Vec::new(),
             pre_grasp_secs: None,
@@ -280,20 +292,38 @@ impl Episode {
             || self.world.time_secs() >= self.world.scenario().servo.timeout
     }
 
-    /// Runs one control period: a frame when one is due, the task, then the physics until the
-    /// next period. Returns whether a new frame was rendered. Does nothing once finished.
+    /// Exposes the frames due by now (frame k at k / rate_hz, to the nearest physics step), unless
+    /// dropped or after the camera failed; returns how many were delivered.
+    fn expose_due_frames(&mut self) -> Result<usize> {
+        let camera = &self.world.scenario().camera;
+        let (rate, drop_p, fails_at) = (camera.rate_hz, camera.drop_probability, camera.fails_at_s);
+        let t = self.world.time_secs();
+        let half_step = 0.5 * self.world.step_secs();
+        let mut delivered = 0;
+        while self.next_frame as f64 / rate <= t + half_step {
+            self.next_frame += 1;
+            let dropped = drop_p > 0.0 && self.drops.uniform() < drop_p;
+            if dropped || fails_at.is_some_and(|f| t >= f) {
+                continue;
+            }
+            let clock = Instant::now();
+            self.camera.capture(&self.world)?;
+            self.timing.render += clock.elapsed().as_secs_f64();
+            delivered += 1;
+        }
+        Ok(delivered)
+    }
+
+    /// Runs one control period: the frames due now, the task, then the physics until the next
+    /// period, exposing the frames that fall due on the way (the loop sees them next period,
+    /// with their own time stamps). Returns whether a frame was exposed at this period's start.
+    /// Does nothing once finished.
     pub fn step(&mut self) -> Result<bool> {
         if self.is_finished() {
             return Ok(false);
         }
         let t = self.world.time_secs();
-        let clock = Instant::now();
-        let rendered = t + 1e-9 >= self.next_frame;
-        if rendered {
-            self.camera.capture(&self.world)?;
-            self.next_frame += 1.0 / self.world.scenario().camera.rate_hz;
-        }
-        self.timing.render += clock.elapsed().as_secs_f64();
+        let rendered = self.expose_due_frames()? > 0;
 
         let desired = self.task.servo().target().desired.pixels;
         let clock = Instant::now();
@@ -319,9 +349,15 @@ impl Episode {
         self.timing.control += control;
         self.samples.push(self.sample(t, &step, desired));
 
-        let clock = Instant::now();
-        self.world.step_for(self.period);
-        self.timing.physics += clock.elapsed().as_secs_f64();
+        for i in 0..self.steps_per_period {
+            let clock = Instant::now();
+            self.world.step();
+            self.timing.physics += clock.elapsed().as_secs_f64();
+            // Frames due at the next period's start are exposed then.
+            if i + 1 < self.steps_per_period {
+                self.expose_due_frames()?;
+            }
+        }
         Ok(rendered)
     }
 
@@ -355,8 +391,9 @@ impl Episode {
             pixel_error: law.map_or(nan, LawOutput::pixel_rms),
             lyapunov: law.map_or(nan, LawOutput::lyapunov),
             true_distance: (gripper.translation.vector - goal.translation.vector).norm(),
-            marker_visible: report
-                .is_some_and(|r| !matches!(r.status, StepStatus::MarkerLost { .. })),
+            marker_visible: report.is_some_and(|r| r.points.is_some()),
+            coasting: report.is_some_and(|r| matches!(r.status, StepStatus::Coasting { .. })),
+            frame_age: report.and_then(|r| r.frame_age_secs),
         }
     }
 

@@ -115,3 +115,89 @@ fn ibvs_and_pbvs_grasp_the_bottle_and_order_their_paths_as_the_paper() {
     assert!(i.gripper_path_ratio > p.gripper_path_ratio);
     assert!(i.max_base_speed_mps > p.max_base_speed_mps);
 }
+
+fn run_with(method: Method, edit: impl FnOnce(&mut Scenario)) -> EpisodeResult {
+    let mut scenario = Scenario::default();
+    edit(&mut scenario);
+    scenario.validate().unwrap();
+    Episode::new(&scenario, EpisodeOptions::new(method))
+        .unwrap()
+        .run(|_, _| {})
+        .unwrap()
+}
+
+/// A camera slower than the loop (7 Hz), faster (15 Hz), or losing a fifth of its frames: the
+/// loop coasts on its Kalman prediction through the periods without a frame, and grasps in
+/// about the time of the 10 Hz camera (32.6 s). Before coasting, the 7 Hz camera stopped the
+/// robot in every period without a frame and took 46.6 s.
+#[test]
+fn slow_fast_and_lossy_cameras_all_grasp() {
+    type Edit = fn(&mut Scenario);
+    let cases: [(&str, Edit); 3] = [
+        ("7 Hz camera", |s| s.camera.rate_hz = 7.0),
+        ("15 Hz camera", |s| s.camera.rate_hz = 15.0),
+        ("20 % of frames dropped", |s| {
+            s.camera.drop_probability = 0.2
+        }),
+    ];
+    let results: Vec<(&str, EpisodeResult)> = std::thread::scope(|s| {
+        let handles: Vec<_> = cases
+            .iter()
+            .map(|(name, edit)| (*name, s.spawn(move || run_with(Method::Hvs, edit))))
+            .collect();
+        handles
+            .into_iter()
+            .map(|(n, h)| (n, h.join().unwrap()))
+            .collect()
+    });
+    for (name, r) in &results {
+        let coasted = r.servo_samples().iter().filter(|s| s.coasting).count();
+        eprintln!(
+            "{name}: grasp pose after {:?} s, {coasted} periods coasted, failure {:?}",
+            r.grasp_pose_secs, r.failure
+        );
+        assert!(r.converged && r.grasped, "{name}: {:?}", r.failure);
+        let t = r.grasp_pose_secs.unwrap();
+        assert!(t < 36.0, "{name}: {t} s to the grasp pose");
+    }
+    assert!(results[0].1.servo_samples().iter().any(|s| s.coasting));
+    assert!(results[2].1.servo_samples().iter().any(|s| s.coasting));
+}
+
+/// A camera that stops for good (at 5 s): the loop coasts for at most the coast time after the
+/// last frame (4.9 s), then stops the robot, and the episode fails with the reason.
+#[test]
+fn a_camera_that_stops_for_good_stops_the_robot() {
+    let r = run_with(Method::Hvs, |s| s.camera.fails_at_s = Some(5.0));
+    let coast = Scenario::default().servo.coast;
+    let last_frame = 4.9;
+    let first_stop = r
+        .samples
+        .iter()
+        .find(|s| s.t > last_frame && s.command.iter().all(|c| *c == 0.0))
+        .expect("never stopped");
+    eprintln!(
+        "last frame at {last_frame} s, first stopped period at {} s, failure {:?}",
+        first_stop.t, r.failure
+    );
+    assert!(
+        first_stop.t <= last_frame + coast + 0.1 + 1e-9,
+        "stopped only at {} s",
+        first_stop.t
+    );
+    assert!(
+        r.samples
+            .iter()
+            .filter(|s| s.t >= first_stop.t)
+            .all(|s| s.command.iter().all(|c| *c == 0.0)),
+        "moved again without a camera"
+    );
+    assert!(!r.converged);
+    assert!(
+        r.failure
+            .as_deref()
+            .is_some_and(|f| f.contains("marker not seen")),
+        "{:?}",
+        r.failure
+    );
+}

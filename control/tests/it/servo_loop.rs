@@ -1,13 +1,11 @@
 //! The servo loop driving the kinematic test double through a synthetic camera: HVS, IBVS and
-//! PBVS reach the grasp pose; the Lyapunov function of Eq. (36) falls; losing the marker stops
-//! the robot.
+//! PBVS reach the grasp pose; the Lyapunov function of Eq. (36) falls; losing the marker makes
+//! the loop coast on its filter for the coast time, then stops the robot.
 
 use hvs_control::camera::Intrinsics;
-use hvs_control::kinematics::{
-    ARM_DOF, ArmJoints, BasePose, LinkNames, MobileManipulator, default_robot,
-};
+use hvs_control::kinematics::{ArmJoints, BasePose, LinkNames, MobileManipulator, default_robot};
 use hvs_control::law::ServoLaw;
-use hvs_control::robot::{Camera, DummyRobot, Frame, MobileBase};
+use hvs_control::robot::{Camera, DummyRobot, Frame};
 use hvs_control::saturation::VelocityLimits;
 use hvs_control::servo_loop::{ServoConfig, ServoLoop, ServoTarget, StepStatus};
 use hvs_control::vision::MarkerModel;
@@ -140,6 +138,7 @@ fn run(law: ServoLaw, max_iterations: usize) -> (usize, Vec<f64>, f64) {
                 return (i, lyapunov, err);
             }
             StepStatus::Servoing => lyapunov.push(report.law.unwrap().lyapunov()),
+            StepStatus::Coasting { .. } => {}
             other => panic!("iteration {i}: {other:?}"),
         }
         for _ in 0..10 {
@@ -180,35 +179,60 @@ fn hvs_ibvs_and_pbvs_reach_the_grasp_pose() {
     }
 }
 
+/// A camera that stops for good: the loop coasts on the filter's prediction for the coast time
+/// (0.3 s), stops the robot in the first period after it, and gives up after the marker timeout.
 #[test]
-fn losing_the_marker_stops_the_robot_then_gives_up() {
+fn losing_the_marker_coasts_then_stops_the_robot_then_gives_up() {
     let (_, mut servo, mut camera, world_from_marker) = setup(ServoLaw::paper_hybrid());
     let model = MobileManipulator::from_urdf(&default_robot(), &LinkNames::default()).unwrap();
     let mut robot = DummyRobot::new(
         BasePose::new(0.25, -1.9, std::f64::consts::FRAC_PI_2),
         ArmJoints::from(START_Q),
     );
-    let k = model.kinematics(&robot.base, &robot.q);
-    camera.camera_from_marker = k.world_from_camera.inverse() * world_from_marker;
-    assert_eq!(
-        servo.step(&mut robot, &mut camera).unwrap().status,
-        StepStatus::Servoing
-    );
-    assert!(robot.odometry().unwrap().v != 0.0 || robot.command.iter().any(|x| *x != 0.0));
-    camera.visible = false;
-    robot.time_secs += 0.1;
-    let r = servo.step(&mut robot, &mut camera).unwrap();
+    let coast = servo.config().coast_secs;
+    let period = 0.1;
+    let mut stopped_at = None;
+    for i in 0..40 {
+        let t = f64::from(i) * period;
+        let k = model.kinematics(&robot.base, &robot.q);
+        camera.camera_from_marker = k.world_from_camera.inverse() * world_from_marker;
+        camera.stamp = t;
+        // The camera delivers until 0.5 s, then nothing.
+        camera.visible = t < 0.5 - 1e-9;
+        let report = match servo.step(&mut robot, &mut camera) {
+            Ok(r) => r,
+            Err(e) => {
+                assert!(
+                    t - 0.5 > servo.config().marker_timeout_secs - 1e-9,
+                    "gave up at {t} s: {e}"
+                );
+                assert!(robot.command.iter().all(|x| *x == 0.0));
+                return;
+            }
+        };
+        let moving = robot.command.iter().any(|x| *x != 0.0);
+        match report.status {
+            StepStatus::Servoing => assert!(t < 0.5, "{t} s: servoing without a frame"),
+            StepStatus::Coasting { since_secs, .. } => {
+                assert!(moving, "{t} s: coasting but stopped");
+                assert!(t - since_secs <= coast + 1e-9, "{t} s: coasted too long");
+            }
+            StepStatus::MarkerLost { .. } => {
+                assert!(!moving, "robot not stopped at {t} s: {}", robot.command);
+                stopped_at.get_or_insert(t);
+            }
+            other => panic!("{t} s: {other:?}"),
+        }
+        robot.time_secs = t + period;
+        for _ in 0..10 {
+            robot.step(0.01);
+        }
+    }
+    let stopped_at = stopped_at.expect("never stopped");
+    // The last frame was exposed at 0.4 s: stopped within the coast time plus one period.
     assert!(
-        matches!(r.status, StepStatus::MarkerLost { .. }),
-        "{:?}",
-        r.status
+        stopped_at <= 0.4 + coast + period + 1e-9,
+        "stopped at {stopped_at} s"
     );
-    assert!(
-        robot.command.iter().all(|x| *x == 0.0),
-        "robot not stopped: {}",
-        robot.command
-    );
-    robot.time_secs += 3.0;
-    assert!(servo.step(&mut robot, &mut camera).is_err(), "no timeout");
-    let _ = ARM_DOF;
+    panic!("the loop never gave up");
 }

@@ -5,6 +5,9 @@
 use std::sync::{Arc, Mutex};
 
 use bytemuck::{Pod, Zeroable};
+
+use super::readback::Target;
+use super::uniform::{FrameUniform, marker_edges};
 use hvs_control::camera::Intrinsics;
 use image::{GrayImage, RgbImage};
 use nalgebra::{Isometry3, Matrix4};
@@ -77,58 +80,6 @@ pub struct Vertex {
     pub color: [f32; 3],
 }
 
-/// The uniform block, following WGSL uniform layout rules (672 bytes).
-#[repr(C)]
-#[derive(Debug, Clone, Copy, Pod, Zeroable)]
-struct FrameUniform {
-    view_proj: [f32; 16],
-    light_dir: [f32; 4],
-    edges_a: [[f32; 4]; 16],
-    edges_b: [[f32; 4]; 16],
-    boxes: [[f32; 4]; 4],
-    params: [f32; 4],
-}
-
-/// The shader's edge constants and bounding boxes of the four squares (see `scene.wgsl`).
-fn marker_edges(corners: &[[f64; 2]; 16], uniform: &mut FrameUniform) {
-    for s in 0..4 {
-        let c: [nalgebra::Vector2<f64>; 4] = std::array::from_fn(|k| {
-            nalgebra::Vector2::new(corners[4 * s + k][0], corners[4 * s + k][1])
-        });
-        let cross = |a: nalgebra::Vector2<f64>, b: nalgebra::Vector2<f64>| a.x * b.y - a.y * b.x;
-        let orientation =
-            (cross(c[1] - c[0], c[2] - c[0]) + cross(c[2] - c[0], c[3] - c[0])).signum();
-        for k in 0..4 {
-            let (a, b) = (c[k], c[(k + 1) % 4]);
-            let e = b - a;
-            let n = nalgebra::Vector2::new(-e.y, e.x).normalize() * orientation;
-            let (p, q) = (n.x.abs().max(n.y.abs()), n.x.abs().min(n.y.abs()));
-            let inv_2pq = if q > 1e-12 { 1.0 / (2.0 * p * q) } else { 0.0 };
-            uniform.edges_a[4 * s + k] = [
-                n.x as f32,
-                n.y as f32,
-                n.dot(&a) as f32,
-                (0.5 * (p + q)) as f32,
-            ];
-            uniform.edges_b[4 * s + k] = [
-                (0.5 * (p - q)) as f32,
-                (1.0 / p) as f32,
-                inv_2pq as f32,
-                0.0,
-            ];
-        }
-        let (lo, hi) = c
-            .iter()
-            .fold((c[0], c[0]), |(lo, hi), p| (lo.inf(p), hi.sup(p)));
-        uniform.boxes[s] = [
-            (lo.x - 1.0) as f32,
-            (lo.y - 1.0) as f32,
-            (hi.x + 1.0) as f32,
-            (hi.y + 1.0) as f32,
-        ];
-    }
-}
-
 /// Everything one frame needs.
 #[derive(Debug, Clone)]
 pub struct FrameInputs<'a> {
@@ -190,92 +141,6 @@ pub struct RenderedFrame {
     pub grey: GrayImage,
     /// The colour image, when asked for.
     pub colour: Option<RgbImage>,
-}
-
-/// An off-screen target and the buffer it is read back through, with the padded row layout
-/// wgpu requires (rows of `COPY_BYTES_PER_ROW_ALIGNMENT` = 256 bytes).
-struct Target {
-    texture: wgpu::Texture,
-    view: wgpu::TextureView,
-    readback: wgpu::Buffer,
-    bytes_per_pixel: u32,
-    padded_row: u32,
-}
-
-impl Target {
-    fn new(device: &wgpu::Device, extent: wgpu::Extent3d, format: wgpu::TextureFormat) -> Self {
-        let bytes_per_pixel = format.block_copy_size(None).unwrap_or(4);
-        let texture = device.create_texture(&wgpu::TextureDescriptor {
-            label: Some("target"),
-            size: extent,
-            mip_level_count: 1,
-            sample_count: 1,
-            dimension: wgpu::TextureDimension::D2,
-            format,
-            usage: wgpu::TextureUsages::RENDER_ATTACHMENT | wgpu::TextureUsages::COPY_SRC,
-            view_formats: &[],
-        });
-        let view = texture.create_view(&Default::default());
-        let align = wgpu::COPY_BYTES_PER_ROW_ALIGNMENT;
-        let padded_row = (bytes_per_pixel * extent.width).div_ceil(align) * align;
-        let readback = device.create_buffer(&wgpu::BufferDescriptor {
-            label: Some("readback"),
-            size: u64::from(padded_row) * u64::from(extent.height),
-            usage: wgpu::BufferUsages::MAP_READ | wgpu::BufferUsages::COPY_DST,
-            mapped_at_creation: false,
-        });
-        Self {
-            texture,
-            view,
-            readback,
-            bytes_per_pixel,
-            padded_row,
-        }
-    }
-
-    fn copy(&self, encoder: &mut wgpu::CommandEncoder, extent: wgpu::Extent3d) {
-        encoder.copy_texture_to_buffer(
-            wgpu::TexelCopyTextureInfo {
-                texture: &self.texture,
-                mip_level: 0,
-                origin: wgpu::Origin3d::ZERO,
-                aspect: wgpu::TextureAspect::All,
-            },
-            wgpu::TexelCopyBufferInfo {
-                buffer: &self.readback,
-                layout: wgpu::TexelCopyBufferLayout {
-                    offset: 0,
-                    bytes_per_row: Some(self.padded_row),
-                    rows_per_image: Some(extent.height),
-                },
-            },
-            extent,
-        );
-    }
-
-    /// Unpads the mapped rows into `out`, `channels` bytes per pixel of the `bytes_per_pixel`.
-    fn unpad(&self, width: u32, channels: usize, out: &mut [u8]) -> Result<(), RenderError> {
-        let slice = self.readback.slice(..);
-        let data = slice
-            .get_mapped_range()
-            .map_err(|e| RenderError::Gpu(e.to_string()))?;
-        let (w, pad, bpp) = (
-            width as usize,
-            self.padded_row as usize,
-            self.bytes_per_pixel as usize,
-        );
-        for (y, row) in out.chunks_exact_mut(channels * w).enumerate() {
-            let src = &data[y * pad..y * pad + bpp * w];
-            if channels == bpp {
-                row.copy_from_slice(src);
-            } else {
-                for (dst, px) in row.chunks_exact_mut(channels).zip(src.chunks_exact(bpp)) {
-                    dst.copy_from_slice(&px[..channels]);
-                }
-            }
-        }
-        Ok(())
-    }
 }
 
 /// A headless renderer of fixed size.

@@ -11,4 +11,6 @@ pub use gpu::{
 pub use scene::{MARKER_LEVELS, SceneGeometry};
 
 mod gpu;
+mod readback;
 mod scene;
+mod uniform;

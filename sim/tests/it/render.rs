@@ -255,3 +255,21 @@ fn back_faces_are_culled() {
         .unwrap();
     assert!(blue(&img), "from in front, the table was not drawn");
 }
+
+/// An image larger than the adapter can draw is an error naming the limit, and, through a
+/// scenario, the scenario's `[camera] size`.
+#[test]
+fn too_large_images_name_the_adapter_limit_and_the_setting() {
+    let e = Renderer::new(100_000, 16).unwrap_err().to_string();
+    assert!(
+        e.contains("max_texture_dimension_2d") && e.contains("100000x16"),
+        "{e}"
+    );
+    let mut scenario = Scenario::from_toml("[camera]\nsize = [1280, 720]\n", "mine.toml").unwrap();
+    scenario.camera.size = [100_000, 16];
+    let e = scenario.renderer().unwrap_err().to_string();
+    assert!(
+        e.contains("mine.toml") && e.contains("line 2") && e.contains("camera.size"),
+        "{e}"
+    );
+}

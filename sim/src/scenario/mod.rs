@@ -10,6 +10,10 @@ use serde::Deserialize;
 
 use crate::error::{Error, Result};
 
+pub use validate::{MAX_CAMERA_HZ, MAX_IMAGE_SIDE_PX, MAX_PHYSICS_HZ, MIN_PHYSICS_HZ};
+
+mod validate;
+
 /// A whole scenario. Every section and key is optional; missing ones take the paper's values.
 #[derive(Debug, Clone, PartialEq, Deserialize)]
 #[serde(deny_unknown_fields, default)]
@@ -34,6 +38,24 @@ pub struct Scenario {
     pub bottle: BottleSetup,
     /// The servo loop's gains and limits.
     pub servo: ServoSetup,
+    /// Where the scenario was read from, so that errors found later (the renderer's size
+    /// limit) name the file, the line and the key.
+    #[serde(skip)]
+    pub source: ScenarioSource,
+}
+
+/// The name and text a scenario was read from (empty for a scenario built in code). It takes
+/// no part in comparisons: two scenarios with the same settings are equal.
+#[derive(Debug, Clone, Default)]
+pub struct ScenarioSource {
+    name: String,
+    text: String,
+}
+
+impl PartialEq for ScenarioSource {
+    fn eq(&self, _: &Self) -> bool {
+        true
+    }
 }
 
 /// `[servo]`: the laws' gains (the paper's by default), the loop's limits and the grasp.
@@ -56,6 +78,9 @@ pub struct ServoSetup {
     pub standoff: f64,
     /// Simulated time after which an episode gives up (s).
     pub timeout: f64,
+    /// How long the loop servos on its filter's prediction without a camera measurement (s)
+    /// (default: 0.3).
+    pub coast: f64,
 }
 
 /// `[robot]`.
@@ -86,8 +111,13 @@ pub struct CameraSetup {
     pub intrinsics: [f64; 4],
     /// `[width, height]` in pixels.
     pub size: [u32; 2],
-    /// Frame rate (Hz).
+    /// Frame rate (Hz) (default: 10): frame k is exposed at k / rate_hz; any rate up to the
+    /// physics rate.
     pub rate_hz: f64,
+    /// Probability that a frame is lost between camera and loop (default: 0).
+    pub drop_probability: f64,
+    /// Simulated time from which the camera delivers nothing more (s) (default: never).
+    pub fails_at_s: Option<f64>,
 }
 
 /// `[physics]`: the rate and Rapier's solver settings. Each speed setting has a measured
@@ -209,6 +239,7 @@ impl Default for Scenario {
             table: TableSetup::default(),
             bottle: BottleSetup::default(),
             servo: ServoSetup::default(),
+            source: ScenarioSource::default(),
         }
     }
 }
@@ -224,6 +255,7 @@ impl Default for ServoSetup {
             max_base_turn_rate: 1.0,
             standoff: 0.15,
             timeout: 120.0,
+            coast: 0.3,
         }
     }
 }
@@ -252,6 +284,8 @@ impl Default for CameraSetup {
             intrinsics: [700.0, 700.0, 640.0, 360.0],
             size: [1280, 720],
             rate_hz: 10.0,
+            drop_probability: 0.0,
+            fails_at_s: None,
         }
     }
 }
@@ -316,11 +350,15 @@ impl Scenario {
     /// Reads a scenario; keys missing from `text` take the paper's values. Errors name the file,
     /// the line and the key.
     pub fn from_toml(text: &str, source_name: &str) -> Result<Self> {
-        let scenario: Scenario = toml::from_str(text).map_err(|e| Error::Scenario {
+        let mut scenario: Scenario = toml::from_str(text).map_err(|e| Error::Scenario {
             source_name: source_name.to_owned(),
             message: e.to_string().trim_end().to_owned(),
         })?;
-        scenario.validate(text, source_name)?;
+        scenario.source = ScenarioSource {
+            name: source_name.to_owned(),
+            text: text.to_owned(),
+        };
+        scenario.validate()?;
         Ok(scenario)
     }
 
@@ -333,176 +371,33 @@ impl Scenario {
         Self::from_toml(&text, &path.display().to_string())
     }
 
-    fn validate(&self, text: &str, source_name: &str) -> Result<()> {
-        let fail = |table: &str, key: &str, why: String| {
-            let at = line_of(text, table, key)
-                .map(|l| format!("line {l}, "))
-                .unwrap_or_default();
-            Err(Error::Scenario {
-                source_name: source_name.to_owned(),
-                message: format!("{at}key `{table}.{key}`: {why}"),
-            })
+    /// An error about the setting `[table] key`, naming the file and the line where it was
+    /// read from (or the built-in defaults).
+    pub fn setting_error(&self, table: &str, key: &str, why: impl std::fmt::Display) -> Error {
+        let at = line_of(&self.source.text, table, key)
+            .map(|l| format!("line {l}, "))
+            .unwrap_or_default();
+        let source_name = if self.source.name.is_empty() {
+            "<built-in defaults>".to_owned()
+        } else {
+            self.source.name.clone()
         };
-        let positive = |x: f64| x.is_finite() && x > 0.0;
-        let finite = |xs: &[f64]| xs.iter().all(|x| x.is_finite());
-        if !finite(&self.robot.base) {
-            return fail("robot", "base", "must be finite".into());
+        Error::Scenario {
+            source_name,
+            message: format!("{at}key `{table}.{key}`: {why}"),
         }
-        if !finite(&self.robot.joints) {
-            return fail("robot", "joints", "must be finite".into());
-        }
-        if !finite(&self.goal.base) {
-            return fail("goal", "base", "must be finite".into());
-        }
-        if !finite(&self.goal.joints) {
-            return fail("goal", "joints", "must be finite".into());
-        }
-        let [fx, fy, cx, cy] = self.camera.intrinsics;
-        if Intrinsics::new(fx, fy, cx, cy, self.camera.size[0], self.camera.size[1]).is_err() {
-            return fail(
-                "camera",
-                "intrinsics",
-                format!(
-                    "need fx, fy > 0 and finite cx, cy, got {:?}",
-                    self.camera.intrinsics
-                ),
-            );
-        }
-        if self.camera.size.contains(&0) {
-            return fail(
-                "camera",
-                "size",
-                format!("must be positive, got {:?}", self.camera.size),
-            );
-        }
-        if !positive(self.camera.rate_hz) {
-            return fail(
-                "camera",
-                "rate_hz",
-                format!("must be > 0, got {}", self.camera.rate_hz),
-            );
-        }
-        if !positive(self.physics.rate_hz) {
-            return fail(
-                "physics",
-                "rate_hz",
-                format!("must be > 0, got {}", self.physics.rate_hz),
-            );
-        }
-        if self.physics.rate_hz < self.camera.rate_hz {
-            return fail(
-                "physics",
-                "rate_hz",
-                "must be at least the camera rate".into(),
-            );
-        }
-        if !(self.physics.gravity.is_finite() && self.physics.gravity >= 0.0) {
-            return fail(
-                "physics",
-                "gravity",
-                format!("must be >= 0, got {}", self.physics.gravity),
-            );
-        }
-        for (key, n) in [
-            ("substeps", self.physics.substeps),
-            ("pgs_iterations", self.physics.pgs_iterations),
-        ] {
-            if !(1..=64).contains(&n) {
-                return fail("physics", key, format!("must be 1 to 64, got {n}"));
+    }
+
+    /// A renderer for this scenario's camera; an image larger than the adapter can draw is an
+    /// error about `[camera] size`.
+    pub fn renderer(&self) -> Result<crate::render::Renderer> {
+        let [w, h] = self.camera.size;
+        crate::render::Renderer::new(w, h).map_err(|e| match e {
+            e @ crate::render::RenderError::TooLarge { .. } => {
+                self.setting_error("camera", "size", e)
             }
-        }
-        if !positive(self.physics.contact_frequency_hz) {
-            return fail(
-                "physics",
-                "contact_frequency_hz",
-                format!("must be > 0, got {}", self.physics.contact_frequency_hz),
-            );
-        }
-        for (key, v) in [
-            ("base_acceleration", self.physics.base_acceleration),
-            (
-                "base_angular_acceleration",
-                self.physics.base_angular_acceleration,
-            ),
-        ] {
-            if !positive(v) {
-                return fail("physics", key, format!("must be > 0, got {v}"));
-            }
-        }
-        for (key, v) in [
-            ("encoder_std_rad", self.noise.encoder_std_rad),
-            ("wheel_speed_std", self.noise.wheel_speed_std),
-            ("image_std", self.noise.image_std),
-        ] {
-            if !(v.is_finite() && v >= 0.0) {
-                return fail("noise", key, format!("must be >= 0, got {v}"));
-            }
-        }
-        if self.noise.image_std > 40.0 {
-            return fail(
-                "noise",
-                "image_std",
-                format!(
-                    "must be at most 40 grey levels, got {}",
-                    self.noise.image_std
-                ),
-            );
-        }
-        if !finite(&self.marker.centre) || self.marker.centre[2] <= 0.0 {
-            return fail(
-                "marker",
-                "centre",
-                "must be finite, above the ground".into(),
-            );
-        }
-        if !self.marker.yaw.is_finite() {
-            return fail("marker", "yaw", "must be finite".into());
-        }
-        if !finite(&self.table.centre) {
-            return fail("table", "centre", "must be finite".into());
-        }
-        if !self.table.size.iter().all(|&x| positive(x)) {
-            return fail(
-                "table",
-                "size",
-                format!("sizes must be > 0, got {:?}", self.table.size),
-            );
-        }
-        if !finite(&self.bottle.position) {
-            return fail("bottle", "position", "must be finite".into());
-        }
-        for (key, v) in [
-            ("radius", self.bottle.radius),
-            ("height", self.bottle.height),
-            ("mass", self.bottle.mass),
-        ] {
-            if !positive(v) {
-                return fail("bottle", key, format!("must be > 0, got {v}"));
-            }
-        }
-        let servo = &self.servo;
-        for (key, v) in [
-            ("period", servo.period),
-            ("hvs_gains", servo.hvs_gains[0]),
-            ("hvs_gains", servo.hvs_gains[1]),
-            ("ibvs_gain", servo.ibvs_gain),
-            ("pbvs_gain", servo.pbvs_gain),
-            ("max_base_speed", servo.max_base_speed),
-            ("max_base_turn_rate", servo.max_base_turn_rate),
-            ("timeout", servo.timeout),
-        ] {
-            if !positive(v) {
-                return fail("servo", key, format!("must be > 0, got {v}"));
-            }
-        }
-        if !(servo.standoff.is_finite() && servo.standoff >= 0.0) {
-            return fail(
-                "servo",
-                "standoff",
-                format!("must be >= 0, got {}", servo.standoff),
-            );
-        }
-        Ok(())
+            e => e.into(),
+        })
     }
 
     /// The base's start pose.
