@@ -46,3 +46,10 @@ pub const PAPER_GOAL_JOINTS: [f64; 6] = [
 
 /// DejaVu Sans (Bitstream Vera licence, `fonts/DejaVu-LICENSE.txt`): the text of the plots.
 pub const PLOT_FONT_TTF: &[u8] = include_bytes!("fonts/DejaVuSans.ttf");
+
+/// The default batch of `hvs batch`: the paper's scenario with its start region, scene, image,
+/// calibration and odometry drawn at realistic levels (`[randomize]`).
+pub const BATCH_SCENARIO_TOML: &str = include_str!("batch.toml");
+
+/// File name under which [`BATCH_SCENARIO_TOML`] is reported in messages.
+pub const BATCH_SCENARIO_TOML_NAME: &str = "<embedded>/batch.toml";

@@ -36,6 +36,12 @@ pub enum Command {
     /// Run IBVS, PBVS and HVS from the same start and print the paper's Table 1.
     #[command(after_help = EXIT_STATUS_COMPARE)]
     Compare(CompareArgs),
+    /// Run many randomized episodes (the scenario's [randomize]) and report success rates.
+    #[command(after_help = EXIT_STATUS_BATCH)]
+    Batch(BatchArgs),
+    /// Merge the outputs of batch shards into one batch with its reports.
+    #[command(after_help = EXIT_STATUS_BATCH)]
+    Merge(MergeArgs),
 }
 
 const EXIT_STATUS_RUN: &str = "Exit status: 0 the grasp pose was reached and the bottle is held; \
@@ -43,11 +49,76 @@ const EXIT_STATUS_RUN: &str = "Exit status: 0 the grasp pose was reached and the
 const EXIT_STATUS_COMPARE: &str = "Exit status: 0 every law reached the grasp pose and holds the \
 bottle; 1 a law failed (all files are still written); 2 bad input or a set-up error.";
 
+const EXIT_STATUS_BATCH: &str = "Exit status: 0 done (and every method's success rate at least \
+--min-success); 1 a success rate below --min-success; 2 bad input or a set-up error.";
+
+/// `hvs batch`.
+#[derive(Debug, Args)]
+pub struct BatchArgs {
+    /// Scenario file with a [randomize] section; default: the embedded batch (assets/batch.toml).
+    pub scenario: Option<PathBuf>,
+    /// Episodes per grid cell (each run with every method).
+    #[arg(long, default_value_t = 100)]
+    pub runs: u64,
+    /// Batch seed: episode k draws from a stream seeded by (seed, k) only.
+    #[arg(long, default_value_t = 1)]
+    pub seed: u64,
+    /// The laws, comma-separated.
+    #[arg(long, value_delimiter = ',', default_value = "hvs")]
+    pub methods: Vec<LawName>,
+    /// Worker threads [default: the number of cores].
+    #[arg(long)]
+    pub jobs: Option<usize>,
+    /// Run only episodes k with k mod K = I, as `I/K`, or `env` to read them from Slurm
+    /// (SLURM_ARRAY_TASK_ID, SLURM_ARRAY_TASK_COUNT) or a Kubernetes Indexed Job
+    /// (JOB_COMPLETION_INDEX, with --shard-count).
+    #[arg(long, value_name = "I/K|env")]
+    pub shard: Option<String>,
+    /// The number of shards K, with `--shard env` where the environment does not say it.
+    #[arg(long, value_name = "K")]
+    pub shard_count: Option<u64>,
+    /// Output directory [default: out/batch].
+    #[arg(long, value_name = "DIR")]
+    pub out: Option<PathBuf>,
+    /// Exit 1 when a method's success rate is below this (0 to 1).
+    #[arg(long, value_name = "R")]
+    pub min_success: Option<f64>,
+    /// Keep the rendered frames of failed episodes (DIR/frames/METHOD-K/).
+    #[arg(long)]
+    pub frames_on_failure: bool,
+    /// Start over: remove this batch's records and reports in DIR instead of resuming.
+    #[arg(long)]
+    pub force: bool,
+}
+
+/// `hvs merge`.
+#[derive(Debug, Args)]
+pub struct MergeArgs {
+    /// Shard output directories (each may hold several shards' files).
+    #[arg(required = true)]
+    pub dirs: Vec<PathBuf>,
+    /// Output directory of the merged batch.
+    #[arg(long, value_name = "DIR")]
+    pub out: PathBuf,
+    /// Exit 1 when a method's success rate is below this (0 to 1).
+    #[arg(long, value_name = "R")]
+    pub min_success: Option<f64>,
+    /// Overwrite the merged files in DIR.
+    #[arg(long)]
+    pub force: bool,
+}
+
 /// `hvs run`.
 #[derive(Debug, Args)]
 pub struct RunArgs {
     /// Scenario file (TOML); default: the embedded paper scenario.
     pub scenario: Option<PathBuf>,
+    /// Run episode K of a batch of this scenario (its [randomize] draws), as `hvs batch` does.
+    #[arg(long, value_name = "K")]
+    pub episode: Option<u64>,
+    /// The batch seed, with --episode.
+    #[arg(long, default_value_t = 1, requires = "episode")]
+    pub seed: u64,
     /// The servo law.
     #[arg(long, value_enum, default_value_t = LawName::Hvs)]
     pub method: LawName,

@@ -5,6 +5,7 @@
 
 use std::io::Write;
 
+pub mod batch;
 pub mod cli;
 pub mod compare;
 pub mod detect;
@@ -49,5 +50,7 @@ pub fn run(cli: &cli::Cli, out: &mut dyn Write) -> anyhow::Result<Outcome> {
         cli::Command::ServoCamera(args) => done(servo_camera::run(args, out)),
         cli::Command::Run(args) => run::run(args, out),
         cli::Command::Compare(args) => compare::run(args, out),
+        cli::Command::Batch(args) => batch::run(args, out),
+        cli::Command::Merge(args) => batch::merge::run(args, out),
     }
 }

@@ -11,9 +11,9 @@ use plotters::coord::Shift;
 use plotters::coord::types::RangedCoordf64;
 use plotters::prelude::*;
 
-const FONT: &str = "sans-serif";
+pub(crate) const FONT: &str = "sans-serif";
 /// One colour per series, distinguishable in print.
-const PALETTE: [RGBColor; 8] = [
+pub(crate) const PALETTE: [RGBColor; 8] = [
     RGBColor(31, 119, 180),
     RGBColor(255, 127, 14),
     RGBColor(44, 160, 44),
@@ -25,7 +25,7 @@ const PALETTE: [RGBColor; 8] = [
 ];
 
 /// The paper's colours for the methods (Fig. 4: IBVS blue, PBVS green, HVS red).
-fn method_color(m: hvs_sim::Method) -> RGBColor {
+pub(crate) fn method_color(m: hvs_sim::Method) -> RGBColor {
     match m {
         hvs_sim::Method::Ibvs => PALETTE[0],
         hvs_sim::Method::Pbvs => PALETTE[2],
@@ -43,12 +43,12 @@ fn register_font() -> anyhow::Result<()> {
     result
 }
 
-fn plot_err<E: std::fmt::Debug>(e: E) -> anyhow::Error {
+pub(crate) fn plot_err<E: std::fmt::Debug>(e: E) -> anyhow::Error {
     anyhow!("plotting failed: {e:?}")
 }
 
 /// Draws into a `width` x `height` RGB buffer with `draw`, then writes it as PNG at `path`.
-fn save_png(
+pub(crate) fn save_png(
     path: &Path,
     (width, height): (u32, u32),
     draw: impl FnOnce(&DrawingArea<BitMapBackend<'_>, Shift>) -> anyhow::Result<()>,
@@ -67,11 +67,11 @@ fn save_png(
         .with_context(|| format!("cannot write {}", path.display()))
 }
 
-type Chart<'a, 'b> =
+pub(crate) type Chart<'a, 'b> =
     ChartContext<'a, BitMapBackend<'b>, Cartesian2d<RangedCoordf64, RangedCoordf64>>;
 
 /// A chart with its title, axis labels (with units) and a light grid.
-fn chart<'a, 'b>(
+pub(crate) fn chart<'a, 'b>(
     area: &'a DrawingArea<BitMapBackend<'b>, Shift>,
     title: &str,
     (x_label, x): (&str, std::ops::Range<f64>),
@@ -97,7 +97,7 @@ fn chart<'a, 'b>(
 }
 
 /// The legend box.
-fn legend<'a, 'b: 'a>(
+pub(crate) fn legend<'a, 'b: 'a>(
     chart: &mut Chart<'a, 'b>,
     position: SeriesLabelPosition,
 ) -> anyhow::Result<()> {
@@ -112,7 +112,10 @@ fn legend<'a, 'b: 'a>(
 }
 
 /// A line of explanation under the chart, at the bottom left.
-fn footnote(root: &DrawingArea<BitMapBackend<'_>, Shift>, text: &str) -> anyhow::Result<()> {
+pub(crate) fn footnote(
+    root: &DrawingArea<BitMapBackend<'_>, Shift>,
+    text: &str,
+) -> anyhow::Result<()> {
     let (_, height) = root.dim_in_pixel();
     root.draw(&Text::new(text, (70, height as i32 - 28), (FONT, 14)))
         .map_err(plot_err)
@@ -146,7 +149,7 @@ impl Series {
     }
 }
 
-fn finite_range(values: impl Iterator<Item = f64>) -> (f64, f64) {
+pub(crate) fn finite_range(values: impl Iterator<Item = f64>) -> (f64, f64) {
     let (lo, hi) = values
         .filter(|v| v.is_finite())
         .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), v| {
@@ -206,8 +209,50 @@ fn line_chart(
     legend(&mut chart, SeriesLabelPosition::UpperRight)
 }
 
-/// Fig. 4: base and gripper paths seen from above, with the table, bottle and marker board;
-/// one pair of paths per episode (the comparison overlays the three methods).
+/// The scene from above on a chart in world metres: the table, the marker board (a line along
+/// its face) and the bottle, with legend entries.
+pub(crate) fn draw_scene(chart: &mut Chart<'_, '_>, scenario: &Scenario) -> anyhow::Result<()> {
+    let board_half = hvs_control::vision::MarkerModel::default().board_size[0] / 2.0;
+    let m = scenario.marker.centre;
+    let t = &scenario.table;
+    let grey = RGBColor(150, 150, 150);
+    chart
+        .draw_series(std::iter::once(Rectangle::new(
+            [
+                (t.centre[0] - t.size[0] / 2.0, t.centre[1] - t.size[1] / 2.0),
+                (t.centre[0] + t.size[0] / 2.0, t.centre[1] + t.size[1] / 2.0),
+            ],
+            grey.mix(0.3).filled(),
+        )))
+        .map_err(plot_err)?
+        .label("table")
+        .legend(move |(x, y)| Rectangle::new([(x, y - 5), (x + 20, y + 5)], grey.filled()));
+    let (c, s) = (scenario.marker.yaw.sin(), -scenario.marker.yaw.cos());
+    chart
+        .draw_series(std::iter::once(PathElement::new(
+            vec![
+                (m[0] - board_half * c, m[1] - board_half * s),
+                (m[0] + board_half * c, m[1] + board_half * s),
+            ],
+            BLACK.stroke_width(5),
+        )))
+        .map_err(plot_err)?
+        .label("marker board")
+        .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], BLACK.stroke_width(5)));
+    let b = scenario.bottle.position;
+    chart
+        .draw_series(std::iter::once(Circle::new(
+            (b[0], b[1]),
+            6,
+            RGBColor(100, 100, 100).filled(),
+        )))
+        .map_err(plot_err)?
+        .label("bottle")
+        .legend(|(x, y)| Circle::new((x + 10, y), 5, RGBColor(100, 100, 100).filled()));
+    Ok(())
+}
+
+/// Fig. 4: base (solid) and gripper (dashed) paths seen from above, with the scene.
 pub fn paths(path: &Path, scenario: &Scenario, episodes: &[&EpisodeResult]) -> anyhow::Result<()> {
     let mut xs = vec![];
     let mut ys = vec![];
@@ -242,42 +287,7 @@ pub fn paths(path: &Path, scenario: &Scenario, episodes: &[&EpisodeResult]) -> a
             ("world x (m)", x0..x1),
             ("world y (m)", y0..y1),
         )?;
-        // The scene: marker board (a line along its face), table, bottle.
-        let t = &scenario.table;
-        let grey = RGBColor(150, 150, 150);
-        chart
-            .draw_series(std::iter::once(Rectangle::new(
-                [
-                    (t.centre[0] - t.size[0] / 2.0, t.centre[1] - t.size[1] / 2.0),
-                    (t.centre[0] + t.size[0] / 2.0, t.centre[1] + t.size[1] / 2.0),
-                ],
-                grey.mix(0.3).filled(),
-            )))
-            .map_err(plot_err)?
-            .label("table")
-            .legend(move |(x, y)| Rectangle::new([(x, y - 5), (x + 20, y + 5)], grey.filled()));
-        let (c, s) = (scenario.marker.yaw.sin(), -scenario.marker.yaw.cos());
-        chart
-            .draw_series(std::iter::once(PathElement::new(
-                vec![
-                    (m[0] - board_half * c, m[1] - board_half * s),
-                    (m[0] + board_half * c, m[1] + board_half * s),
-                ],
-                BLACK.stroke_width(5),
-            )))
-            .map_err(plot_err)?
-            .label("marker board")
-            .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], BLACK.stroke_width(5)));
-        let b = scenario.bottle.position;
-        chart
-            .draw_series(std::iter::once(Circle::new(
-                (b[0], b[1]),
-                6,
-                RGBColor(100, 100, 100).filled(),
-            )))
-            .map_err(plot_err)?
-            .label("bottle")
-            .legend(|(x, y)| Circle::new((x + 10, y), 5, RGBColor(100, 100, 100).filled()));
+        draw_scene(&mut chart, scenario)?;
         for e in episodes {
             let color = method_color(e.method);
             let servo = e.servo_samples();

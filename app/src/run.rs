@@ -107,7 +107,29 @@ pub fn succeeded(r: &EpisodeResult) -> bool {
 
 /// Runs `hvs run`.
 pub fn run(args: &RunArgs, out: &mut dyn Write) -> anyhow::Result<Outcome> {
-    let scenario = load_scenario(args.scenario.as_deref())?;
+    let mut scenario = load_scenario(args.scenario.as_deref())?;
+    if let Some(k) = args.episode {
+        let (drawn, draw) = scenario.draw_episode(&crate::batch::model()?, args.seed, k)?;
+        let values: Vec<String> = draw
+            .values
+            .iter()
+            .map(|(name, v)| format!("{name} = {v}"))
+            .collect();
+        writeln!(
+            out,
+            "episode {k} of the batch with seed {}: stream seed {}, grid cell {}, {} redraw(s){}",
+            args.seed,
+            draw.seed,
+            draw.cell,
+            draw.redraws,
+            if values.is_empty() {
+                String::new()
+            } else {
+                format!("; {}", values.join(", "))
+            }
+        )?;
+        scenario = drawn;
+    }
     let method = Method::from(args.method);
     let dir = args
         .out

@@ -38,7 +38,7 @@ pub fn run(args: &SnapshotArgs, out: &mut dyn Write) -> anyhow::Result<()> {
     let world_from_camera = world
         .true_world_from_camera()
         .context("the robot has no camera link")?;
-    let camera_from_marker = world_from_camera.inverse() * scenario.world_from_marker();
+    let camera_from_marker = world_from_camera.inverse() * scenario.true_world_from_marker();
     let marker = MarkerModel::default();
     let project = |x: f64, y: f64| {
         let p = camera_from_marker * Point3::new(x, y, 0.0);

@@ -8,14 +8,24 @@ use crate::noise::ImageNoise;
 use crate::render::{Readback, RenderError, Renderer, SceneGeometry, Vertex};
 use crate::world::SimWorld;
 
-/// hvs-control's [`Camera`] for the simulator.
+/// hvs-control's [`Camera`] for the simulator. It renders with the scenario's true intrinsics
+/// and reports the controller's (`[controller]`, a calibration error when they differ); frames
+/// reach the loop `[camera] latency_periods` after their exposure.
 pub struct SimCamera {
     renderer: Renderer,
     geometry: SceneGeometry,
     scratch: Vec<Vertex>,
+    /// What the renderer draws with, and what the loop is told.
+    true_intrinsics: Intrinsics,
     intrinsics: Intrinsics,
+    /// Frames exposed but not yet delivered, oldest first, with their delivery times.
+    in_flight: std::collections::VecDeque<(f64, Frame)>,
+    latency_secs: f64,
+    /// The newest delivered frame, until the loop takes it.
     pending: Option<Frame>,
     sequence: u64,
+    brightness: f64,
+    contrast: f64,
     keep_colour: bool,
     last_rgb: Option<image::RgbImage>,
     noise: Option<ImageNoise>,
@@ -34,14 +44,29 @@ impl SimCamera {
     /// A camera for `world` with its scenario's intrinsics (an image larger than the adapter can
     /// draw is an error naming the scenario's `[camera] size`).
     pub fn new(world: &SimWorld) -> crate::Result<Self> {
-        let intrinsics = world.scenario().intrinsics();
+        Self::with_renderer(world, None)
+    }
+
+    /// A camera for `world` drawing with `renderer` when it has the scenario's image size (a
+    /// batch worker keeps one renderer for all its episodes), else with a new one.
+    pub fn with_renderer(world: &SimWorld, renderer: Option<Renderer>) -> crate::Result<Self> {
+        let scenario = world.scenario();
+        let renderer = match renderer {
+            Some(r) if r.size() == (scenario.camera.size[0], scenario.camera.size[1]) => r,
+            _ => scenario.renderer()?,
+        };
         Ok(Self {
-            renderer: world.scenario().renderer()?,
+            renderer,
             geometry: SceneGeometry::new(world),
             scratch: Vec::new(),
-            intrinsics,
+            true_intrinsics: scenario.intrinsics(),
+            intrinsics: scenario.controller_intrinsics(),
+            in_flight: std::collections::VecDeque::new(),
+            latency_secs: f64::from(scenario.camera.latency_periods) * scenario.servo.period,
             pending: None,
             sequence: 0,
+            brightness: scenario.camera.brightness,
+            contrast: scenario.camera.contrast,
             keep_colour: false,
             last_rgb: None,
             noise: {
@@ -60,8 +85,9 @@ impl SimCamera {
         }
     }
 
-    /// Exposes a frame of `world` now, with the scenario's sensor noise on the grey levels; the
-    /// next [`Camera::latest_frame`] returns it.
+    /// Exposes a frame of `world` now, with the scenario's brightness, contrast and sensor noise
+    /// on the grey levels; it is delivered after the latency ([`SimCamera::deliver`]), and the
+    /// next [`Camera::latest_frame`] after that returns it.
     pub fn capture(&mut self, world: &SimWorld) -> Result<(), RenderError> {
         let readback = if self.keep_colour {
             Readback::GreyAndColour
@@ -73,10 +99,22 @@ impl SimCamera {
             &self.geometry,
             &mut self.renderer,
             &camera,
-            &self.intrinsics,
+            &self.true_intrinsics,
             &mut self.scratch,
             readback,
         )?;
+        if self.brightness != 0.0 || self.contrast != 1.0 {
+            let (b, c) = (self.brightness, self.contrast);
+            let adjust = |p: &mut u8| {
+                *p = (128.0 + c * (f64::from(*p) - 128.0) + b)
+                    .round()
+                    .clamp(0.0, 255.0) as u8;
+            };
+            frame.grey.iter_mut().for_each(adjust);
+            if let Some(rgb) = frame.colour.as_mut() {
+                rgb.iter_mut().for_each(adjust);
+            }
+        }
         if let Some(noise) = &mut self.noise {
             match frame.colour.as_mut() {
                 // The same noise on the three channels of the saved frame, so that its grey is
@@ -97,13 +135,30 @@ impl SimCamera {
             }
         }
         self.sequence += 1;
-        self.pending = Some(Frame {
-            stamp_secs: world.time_secs(),
-            sequence: self.sequence,
-            image: frame.grey,
-        });
+        let now = world.time_secs();
+        self.in_flight.push_back((
+            now + self.latency_secs,
+            Frame {
+                stamp_secs: now,
+                sequence: self.sequence,
+                image: frame.grey,
+            },
+        ));
+        self.deliver(now);
         self.last_rgb = frame.colour;
         Ok(())
+    }
+
+    /// Delivers the frames whose latency has passed by `now` (the newest replaces any the loop
+    /// has not taken).
+    pub fn deliver(&mut self, now: f64) {
+        while self
+            .in_flight
+            .front()
+            .is_some_and(|(at, _)| *at <= now + 1e-9)
+        {
+            self.pending = self.in_flight.pop_front().map(|(_, f)| f);
+        }
     }
 
     /// The colour image of the last capture, when [`SimCamera::keep_colour`] is on (for saving
@@ -115,6 +170,11 @@ impl SimCamera {
     /// The renderer's adapter.
     pub fn adapter(&self) -> &str {
         self.renderer.adapter()
+    }
+
+    /// The renderer, for the next camera.
+    pub fn into_renderer(self) -> Renderer {
+        self.renderer
     }
 }
 

@@ -19,7 +19,7 @@ use serde::Serialize;
 use crate::camera::SimCamera;
 use crate::error::Result;
 use crate::noise::Noise;
-use crate::scenario::Scenario;
+use crate::scenario::{Scenario, pose_error};
 use crate::world::SimWorld;
 
 /// The three laws the paper compares.
@@ -177,10 +177,64 @@ pub struct EpisodeResult {
     pub iterations: usize,
     /// Why the episode ended early, if it did.
     pub failure: Option<String>,
+    /// Ground truth at the end: the bottle's tilt from upright (rad).
+    pub bottle_tilt_rad: f64,
+    /// Ground truth at the end: the bottle's bottom is below the table top (it fell off).
+    pub bottle_fell: bool,
+    /// Ground truth: an arm joint was outside its URDF position range in some period.
+    pub joint_limit_exceeded: bool,
+    /// Periods in which the loop met a non-finite number (and stopped the robot).
+    pub nonfinite_periods: usize,
     /// Wall-clock time by stage.
     pub timing: StageTimes,
     /// Wall-clock time of the whole episode (s).
     pub wall_secs: f64,
+}
+
+/// How an episode ended, for counting failures.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord, Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum EpisodeOutcome {
+    /// The grasp pose was reached and the bottle lifted and held.
+    Success,
+    /// The loop met a non-finite number.
+    Numerical,
+    /// An arm joint left its position range.
+    JointLimit,
+    /// The marker stayed unseen beyond the loop's timeout.
+    MarkerLost,
+    /// The bottle was knocked over or off the table.
+    BottleKnockedOver,
+    /// The episode's time ran out before the grasp pose.
+    Timeout,
+    /// The grasp pose was reached but the bottle was not lifted or not held.
+    NotGrasped,
+}
+
+impl EpisodeOutcome {
+    /// Every outcome, success first.
+    pub const ALL: [Self; 7] = [
+        Self::Success,
+        Self::Numerical,
+        Self::JointLimit,
+        Self::MarkerLost,
+        Self::BottleKnockedOver,
+        Self::Timeout,
+        Self::NotGrasped,
+    ];
+
+    /// The snake-case name (as in reports).
+    pub fn name(self) -> &'static str {
+        match self {
+            Self::Success => "success",
+            Self::Numerical => "numerical",
+            Self::JointLimit => "joint_limit",
+            Self::MarkerLost => "marker_lost",
+            Self::BottleKnockedOver => "bottle_knocked_over",
+            Self::Timeout => "timeout",
+            Self::NotGrasped => "not_grasped",
+        }
+    }
 }
 
 /// A running episode.
@@ -199,6 +253,8 @@ pub struct Episode {
     samples: Vec<Sample>,
     pre_grasp_secs: Option<f64>,
     failure: Option<String>,
+    joint_limit_exceeded: bool,
+    nonfinite_periods: usize,
     started: Instant,
 }
 
@@ -215,11 +271,26 @@ impl std::fmt::Debug for Episode {
 impl Episode {
     /// Builds the world, the camera and the task of `scenario`.
     pub fn new(scenario: &Scenario, options: EpisodeOptions) -> Result<Self> {
+        Self::with_renderer(scenario, options, None)
+    }
+
+    /// As [`Episode::new`], the camera drawing with `renderer` if it has the right size (see
+    /// [`Episode::finish_with_renderer`]).
+    pub fn with_renderer(
+        scenario: &Scenario,
+        options: EpisodeOptions,
+        renderer: Option<crate::render::Renderer>,
+    ) -> Result<Self> {
         let world = SimWorld::new(scenario)?;
-        let camera = SimCamera::new(&world)?;
-        let model = world.model().clone();
+        let camera = SimCamera::with_renderer(&world, renderer)?;
+        // The controller's model: the camera mount as it believes it (`[controller]`).
+        let model = {
+            let m = world.model();
+            let mount = m.flange_from_camera() * pose_error(&scenario.controller.hand_eye_error);
+            m.clone().with_flange_from_camera(mount)
+        };
         let marker = MarkerModel::default();
-        let k = scenario.intrinsics();
+        let k = scenario.controller_intrinsics();
         let target = ServoTarget::from_configuration(
             &model,
             &marker,
@@ -256,6 +327,8 @@ impl Episode {
             samples: Vec::new(),
             pre_grasp_secs: None,
             failure: None,
+            joint_limit_exceeded: false,
+            nonfinite_periods: 0,
             started: Instant::now(),
         })
     }
@@ -324,6 +397,7 @@ impl Episode {
         }
         let t = self.world.time_secs();
         let rendered = self.expose_due_frames()? > 0;
+        self.camera.deliver(t);
 
         let desired = self.task.servo().target().desired.pixels;
         let clock = Instant::now();
@@ -339,6 +413,9 @@ impl Episode {
         };
         let mut control = clock.elapsed().as_secs_f64();
         if let Some(report) = &step.servo {
+            if report.status == StepStatus::NonFinite {
+                self.nonfinite_periods += 1;
+            }
             self.timing.detect += report.timing.detect_secs;
             self.timing.pose += report.timing.pose_secs;
             control -= report.timing.detect_secs + report.timing.pose_secs;
@@ -358,6 +435,15 @@ impl Episode {
                 self.expose_due_frames()?;
             }
         }
+        let q = self.world.true_joint_positions();
+        self.joint_limit_exceeded |= self
+            .world
+            .model()
+            .arm()
+            .joints()
+            .iter()
+            .zip(q.iter())
+            .any(|(j, &qi)| qi < j.limits.lower || qi > j.limits.upper);
         Ok(rendered)
     }
 
@@ -406,8 +492,18 @@ impl Episode {
         Ok(self.finish())
     }
 
+    /// Ends the episode and sums it up, handing back the renderer for the next episode.
+    pub fn finish_with_renderer(self) -> (EpisodeResult, crate::render::Renderer) {
+        let (result, camera) = self.finish_parts();
+        (result, camera.into_renderer())
+    }
+
     /// Ends the episode and sums it up.
-    pub fn finish(mut self) -> EpisodeResult {
+    pub fn finish(self) -> EpisodeResult {
+        self.finish_parts().0
+    }
+
+    fn finish_parts(mut self) -> (EpisodeResult, SimCamera) {
         let outcome = match self.task.phase() {
             Phase::Done(outcome) => Some(outcome),
             _ => None,
@@ -428,7 +524,12 @@ impl Episode {
         let grasped = outcome.is_some()
             && self.world.bottle_clearance() > 0.02
             && tcp.is_some_and(|g| (g.translation.vector - bottle).norm() < 0.03);
-        EpisodeResult {
+        let up = self.world.bottle_pose().rotation * Vector3::y();
+        let result = EpisodeResult {
+            bottle_tilt_rad: up.z.clamp(-1.0, 1.0).acos(),
+            bottle_fell: self.world.bottle_clearance() < -0.02,
+            joint_limit_exceeded: self.joint_limit_exceeded,
+            nonfinite_periods: self.nonfinite_periods,
             method: self.options.method,
             samples: self.samples,
             converged: grasp_pose_secs.is_some(),
@@ -440,7 +541,8 @@ impl Episode {
             failure: self.failure,
             timing: self.timing,
             wall_secs: self.started.elapsed().as_secs_f64(),
-        }
+        };
+        (result, self.camera)
     }
 }
 
@@ -486,6 +588,30 @@ fn path_length(points: &[Vector3<f64>]) -> f64 {
 }
 
 impl EpisodeResult {
+    /// How the episode ended (the first that applies: numerical, joint limit, marker lost,
+    /// bottle knocked over, timeout, not grasped; success when it grasped and holds).
+    pub fn outcome(&self) -> EpisodeOutcome {
+        if self.nonfinite_periods > 0 {
+            EpisodeOutcome::Numerical
+        } else if self.joint_limit_exceeded {
+            EpisodeOutcome::JointLimit
+        } else if self.converged && self.grasped && self.gripper_holding {
+            EpisodeOutcome::Success
+        } else if self
+            .failure
+            .as_deref()
+            .is_some_and(|f| f.starts_with("marker not seen"))
+        {
+            EpisodeOutcome::MarkerLost
+        } else if self.bottle_fell || self.bottle_tilt_rad > 20f64.to_radians() {
+            EpisodeOutcome::BottleKnockedOver
+        } else if !self.converged {
+            EpisodeOutcome::Timeout
+        } else {
+            EpisodeOutcome::NotGrasped
+        }
+    }
+
     /// The samples of the servoing, up to the one where the grasp pose was reached.
     pub fn servo_samples(&self) -> &[Sample] {
         let n = self

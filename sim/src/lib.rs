@@ -11,13 +11,15 @@
 
 pub use camera::SimCamera;
 pub use episode::{
-    Episode, EpisodeOptions, EpisodeResult, FilterStats, Method, Sample, StageTimes, Table1,
+    Episode, EpisodeOptions, EpisodeOutcome, EpisodeResult, FilterStats, Method, Sample,
+    StageTimes, Table1,
 };
 pub use error::{Error, Result};
 pub use scenario::{Scenario, WheelJoints};
 pub use world::SimWorld;
 
 pub mod episode;
+pub mod randomize;
 pub mod render;
 pub mod scenario;
 

@@ -133,6 +133,14 @@ impl MobileManipulator {
         &self.flange_from_camera
     }
 
+    /// The same robot with the camera mounted at `flange_from_camera` (a calibrated hand-eye
+    /// transform in place of the URDF's).
+    #[must_use]
+    pub fn with_flange_from_camera(mut self, flange_from_camera: Isometry3<f64>) -> Self {
+        self.flange_from_camera = flange_from_camera;
+        self
+    }
+
     /// `camera_from_gripper`: the hand-eye matrix, the paper's T_c2e.
     pub fn camera_from_gripper(&self) -> Isometry3<f64> {
         self.flange_from_camera.inverse() * self.flange_from_gripper

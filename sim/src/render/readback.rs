@@ -13,7 +13,11 @@ pub(super) struct Target {
 }
 
 impl Target {
-    pub(super) fn new(device: &wgpu::Device, extent: wgpu::Extent3d, format: wgpu::TextureFormat) -> Self {
+    pub(super) fn new(
+        device: &wgpu::Device,
+        extent: wgpu::Extent3d,
+        format: wgpu::TextureFormat,
+    ) -> Self {
         let bytes_per_pixel = format.block_copy_size(None).unwrap_or(4);
         let texture = device.create_texture(&wgpu::TextureDescriptor {
             label: Some("target"),
@@ -64,7 +68,12 @@ impl Target {
     }
 
     /// Unpads the mapped rows into `out`, `channels` bytes per pixel of the `bytes_per_pixel`.
-    pub(super) fn unpad(&self, width: u32, channels: usize, out: &mut [u8]) -> Result<(), RenderError> {
+    pub(super) fn unpad(
+        &self,
+        width: u32,
+        channels: usize,
+        out: &mut [u8],
+    ) -> Result<(), RenderError> {
         let slice = self.readback.slice(..);
         let data = slice
             .get_mapped_range()
@@ -87,4 +96,3 @@ impl Target {
         Ok(())
     }
 }
-

@@ -181,8 +181,11 @@ impl SimWorld {
         readback: super::Readback,
     ) -> Result<super::RenderedFrame, super::RenderError> {
         let board = geometry.vertices(self, scratch);
-        let corners =
-            geometry.marker_corners(&self.scenario.world_from_marker(), world_from_camera, k);
+        let corners = geometry.marker_corners(
+            &self.scenario.true_world_from_marker(),
+            world_from_camera,
+            k,
+        );
         let inputs = super::FrameInputs {
             vertices: scratch,
             board,

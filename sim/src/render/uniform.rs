@@ -53,4 +53,3 @@ pub(super) fn marker_edges(corners: &[[f64; 2]; 16], uniform: &mut FrameUniform)
         ];
     }
 }
-

@@ -9,6 +9,7 @@ use nalgebra::{Isometry3, Matrix3, Rotation3, Translation3, UnitQuaternion, Vect
 use serde::Deserialize;
 
 use crate::error::{Error, Result};
+use crate::randomize::RandomizeSetup;
 
 pub use validate::{MAX_CAMERA_HZ, MAX_IMAGE_SIDE_PX, MAX_PHYSICS_HZ, MIN_PHYSICS_HZ};
 
@@ -38,6 +39,11 @@ pub struct Scenario {
     pub bottle: BottleSetup,
     /// The servo loop's gains and limits.
     pub servo: ServoSetup,
+    /// What the controller believes of the camera (its calibration), when it differs from the
+    /// truth the simulator renders with.
+    pub controller: ControllerSetup,
+    /// What a batch draws per episode (see [`crate::randomize`]).
+    pub randomize: RandomizeSetup,
     /// Where the scenario was read from, so that errors found later (the renderer's size
     /// limit) name the file, the line and the key.
     #[serde(skip)]
@@ -83,6 +89,39 @@ pub struct ServoSetup {
     pub coast: f64,
 }
 
+/// `[controller]`: the controller's calibration of the camera, off the truth the simulator
+/// renders with (default: exact).
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct ControllerSetup {
+    /// The controller's focal lengths are the true ones times these `[x, y]` (default: 1).
+    pub focal_scale: [f64; 2],
+    /// The controller's principal point is off the true one by these pixels `[x, y]`.
+    pub principal_offset_px: [f64; 2],
+    /// The controller's hand-eye transform (the camera's mount on the flange) is off the true one
+    /// by `[x, y, z, rx, ry, rz]` (m, rad; a translation and a rotation vector in the camera
+    /// frame): `flange_from_camera_believed = flange_from_camera · error`.
+    pub hand_eye_error: [f64; 6],
+}
+
+impl Default for ControllerSetup {
+    fn default() -> Self {
+        Self {
+            focal_scale: [1.0, 1.0],
+            principal_offset_px: [0.0, 0.0],
+            hand_eye_error: [0.0; 6],
+        }
+    }
+}
+
+/// A pose error `[x, y, z, rx, ry, rz]` (m, rad; a rotation vector) as an isometry.
+pub fn pose_error(e: &[f64; 6]) -> Isometry3<f64> {
+    Isometry3::new(
+        Vector3::new(e[0], e[1], e[2]),
+        Vector3::new(e[3], e[4], e[5]),
+    )
+}
+
 /// `[robot]`.
 #[derive(Debug, Clone, PartialEq, Deserialize)]
 #[serde(deny_unknown_fields, default)]
@@ -116,6 +155,12 @@ pub struct CameraSetup {
     pub rate_hz: f64,
     /// Probability that a frame is lost between camera and loop (default: 0).
     pub drop_probability: f64,
+    /// Control periods between a frame's exposure and its delivery to the loop (default: 0).
+    pub latency_periods: u32,
+    /// Grey levels added to every pixel before the sensor noise (default: 0).
+    pub brightness: f64,
+    /// Gain of the grey levels about mid-grey (128) before the sensor noise (default: 1).
+    pub contrast: f64,
     /// Simulated time from which the camera delivers nothing more (s) (default: never).
     pub fails_at_s: Option<f64>,
 }
@@ -182,6 +227,9 @@ pub struct MarkerSetup {
     pub centre: [f64; 3],
     /// Direction of the board's normal (towards the viewer) about the world z axis (rad).
     pub yaw: f64,
+    /// How the board actually stands off the pose above, `[x, y, z, rx, ry, rz]` (m, rad; in the
+    /// marker frame): the controller is told the nominal pose only (default: 0).
+    pub placement_error: [f64; 6],
 }
 
 /// `[table]`.
@@ -208,16 +256,23 @@ pub struct BottleSetup {
     pub mass: f64,
 }
 
-/// The line (1-based) of `key` inside `[table]` of a TOML text, for messages.
+/// The line (1-based) of `key` inside `[table]` of a TOML text, for messages. A dotted key
+/// (`start.distance` in `[randomize]`) may also be written in a sub-table (`distance` in
+/// `[randomize.start]`).
 fn line_of(text: &str, table: &str, key: &str) -> Option<usize> {
+    let mut splits = vec![(table.to_owned(), key.to_owned())];
+    for (i, _) in key.match_indices('.') {
+        splits.push((format!("{table}.{}", &key[..i]), key[i + 1..].to_owned()));
+    }
     let mut current = String::new();
     for (i, line) in text.lines().enumerate() {
         let t = line.trim();
         if let Some(name) = t.strip_prefix('[').and_then(|r| r.strip_suffix(']')) {
             current = name.trim().to_owned();
-        } else if current == table
-            && t.split('=').next().is_some_and(|k| k.trim() == key)
-            && t.contains('=')
+        } else if t.contains('=')
+            && splits
+                .iter()
+                .any(|(tb, k)| current == *tb && t.split('=').next().is_some_and(|x| x.trim() == k))
         {
             return Some(i + 1);
         }
@@ -239,6 +294,8 @@ impl Default for Scenario {
             table: TableSetup::default(),
             bottle: BottleSetup::default(),
             servo: ServoSetup::default(),
+            controller: ControllerSetup::default(),
+            randomize: RandomizeSetup::default(),
             source: ScenarioSource::default(),
         }
     }
@@ -285,6 +342,9 @@ impl Default for CameraSetup {
             size: [1280, 720],
             rate_hz: 10.0,
             drop_probability: 0.0,
+            latency_periods: 0,
+            brightness: 0.0,
+            contrast: 1.0,
             fails_at_s: None,
         }
     }
@@ -322,6 +382,7 @@ impl Default for MarkerSetup {
         Self {
             centre: [0.0, 0.0, 1.1],
             yaw: -std::f64::consts::FRAC_PI_2,
+            placement_error: [0.0; 6],
         }
     }
 }
@@ -369,6 +430,23 @@ impl Scenario {
             message: format!("cannot read: {e}"),
         })?;
         Self::from_toml(&text, &path.display().to_string())
+    }
+
+    /// The file the scenario was read from (empty when built in code).
+    pub fn source_name(&self) -> &str {
+        &self.source.name
+    }
+
+    /// A fingerprint of the settings (not of comments or layout): FNV-1a of their debug form.
+    /// Two scenarios with the same settings have the same fingerprint.
+    pub fn fingerprint(&self) -> u64 {
+        let mut s = self.clone();
+        s.source = ScenarioSource::default();
+        format!("{s:?}")
+            .bytes()
+            .fold(0xcbf2_9ce4_8422_2325, |h, b| {
+                (h ^ u64::from(b)).wrapping_mul(0x0100_0000_01b3)
+            })
     }
 
     /// An error about the setting `[table] key`, naming the file and the line where it was
@@ -429,7 +507,30 @@ impl Scenario {
             .expect("validated")
     }
 
-    /// `world_from_marker`: marker x along the board to the viewer's right, y up, z the normal.
+    /// Where the board really is: [`Scenario::world_from_marker`] moved by `[marker]
+    /// placement_error` (what the simulator builds and renders).
+    pub fn true_world_from_marker(&self) -> Isometry3<f64> {
+        self.world_from_marker() * pose_error(&self.marker.placement_error)
+    }
+
+    /// The intrinsics the controller uses: the true ones with `[controller]` focal_scale and
+    /// principal_offset_px applied.
+    pub fn controller_intrinsics(&self) -> Intrinsics {
+        let [fx, fy, cx, cy] = self.camera.intrinsics;
+        let c = &self.controller;
+        Intrinsics::new(
+            fx * c.focal_scale[0],
+            fy * c.focal_scale[1],
+            cx + c.principal_offset_px[0],
+            cy + c.principal_offset_px[1],
+            self.camera.size[0],
+            self.camera.size[1],
+        )
+        .expect("validated")
+    }
+
+    /// `world_from_marker` as the controller knows it (the nominal pose): marker x along the
+    /// board to the viewer's right, y up, z the normal.
     pub fn world_from_marker(&self) -> Isometry3<f64> {
         let z = Vector3::new(self.marker.yaw.cos(), self.marker.yaw.sin(), 0.0);
         let y = Vector3::z();

@@ -111,6 +111,61 @@ impl Scenario {
                 format!("must be 0 to 1, got {p}"),
             );
         }
+        if self.camera.latency_periods > 20 {
+            return fail(
+                "camera",
+                "latency_periods",
+                format!("must be at most 20, got {}", self.camera.latency_periods),
+            );
+        }
+        if !(self.camera.brightness.is_finite() && self.camera.brightness.abs() <= 255.0) {
+            return fail(
+                "camera",
+                "brightness",
+                format!(
+                    "must be -255 to 255 grey levels, got {}",
+                    self.camera.brightness
+                ),
+            );
+        }
+        if !(self.camera.contrast.is_finite() && (0.0..=10.0).contains(&self.camera.contrast)) {
+            return fail(
+                "camera",
+                "contrast",
+                format!("must be 0 to 10, got {}", self.camera.contrast),
+            );
+        }
+        let c = &self.controller;
+        if !c
+            .focal_scale
+            .iter()
+            .all(|&x| positive(x) && (0.5..=2.0).contains(&x))
+        {
+            return fail(
+                "controller",
+                "focal_scale",
+                format!("must be 0.5 to 2, got {:?}", c.focal_scale),
+            );
+        }
+        if !finite(&c.principal_offset_px) {
+            return fail("controller", "principal_offset_px", "must be finite".into());
+        }
+        if !finite(&c.hand_eye_error) || c.hand_eye_error[3..].iter().any(|x| x.abs() > 0.5) {
+            return fail(
+                "controller",
+                "hand_eye_error",
+                format!(
+                    "must be finite, rotations within 0.5 rad, got {:?}",
+                    c.hand_eye_error
+                ),
+            );
+        }
+        if !finite(&self.marker.placement_error) {
+            return fail("marker", "placement_error", "must be finite".into());
+        }
+        if let Err((parameter, why)) = self.randomize.check() {
+            return fail("randomize", parameter, why);
+        }
         if let Some(t) = self.camera.fails_at_s
             && !(t.is_finite() && t >= 0.0)
         {
@@ -238,5 +293,4 @@ impl Scenario {
         }
         Ok(())
     }
-
 }

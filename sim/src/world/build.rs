@@ -247,7 +247,8 @@ impl SimWorld {
             ground,
             &mut physics.bodies,
         );
-        let board_pose = scenario.world_from_marker() * Isometry3::translation(0.0, 0.0, -0.005);
+        let board_pose =
+            scenario.true_world_from_marker() * Isometry3::translation(0.0, 0.0, -0.005);
         let board = physics
             .bodies
             .insert(RigidBodyBuilder::fixed().pose(pose_from_isometry(&board_pose)));
