@@ -4,7 +4,7 @@ use std::io::Write;
 
 use anyhow::{Context, bail};
 use hvs_control::kinematics::{
-    ARM_DOF, ArmJoints, BasePose, LinkNames, MobileManipulator, parse_urdf,
+    ARM_DOF, ArmJoints, BasePose, LinkNames, MobileManipulator, Robot, SerialChain, parse_urdf,
 };
 use hvs_control::pinv::{PseudoInverseMethod, pseudo_inverse};
 use nalgebra::{Dim, Isometry3, Matrix, RawStorage};
@@ -12,16 +12,42 @@ use serde_json::{Value, json};
 
 use crate::cli::InspectArgs;
 
+/// Every role's link must be in the model. A missing default name means the user's model names
+/// its links otherwise: say which flags to pass, and list its links.
+fn check_links(robot: &Robot, names: &LinkNames, source: &str) -> anyhow::Result<()> {
+    let defaults = LinkNames::default();
+    let roles = [
+        ("--base-link", &names.base, &defaults.base),
+        ("--arm-base-link", &names.arm_base, &defaults.arm_base),
+        ("--flange-link", &names.flange, &defaults.flange),
+        ("--gripper-link", &names.gripper, &defaults.gripper),
+        ("--camera-link", &names.camera, &defaults.camera),
+    ];
+    let has = |name: &str| robot.links.iter().any(|l| l.name == name);
+    let missing: Vec<String> = roles
+        .iter()
+        .filter(|(_, name, _)| !has(name))
+        .map(|(flag, name, default)| {
+            if name == default {
+                format!("`{name}` (the default of {flag}; pass {flag} with your model's link)")
+            } else {
+                format!("`{name}` (given to {flag})")
+            }
+        })
+        .collect();
+    if missing.is_empty() {
+        return Ok(());
+    }
+    let links: Vec<&str> = robot.links.iter().map(|l| l.name.as_str()).collect();
+    bail!(
+        "{source} has no link {}. Its links: {}",
+        missing.join(", no link "),
+        links.join(", ")
+    )
+}
+
 /// Runs `hvs inspect`.
 pub fn run(args: &InspectArgs, out: &mut dyn Write) -> anyhow::Result<()> {
-    let q = &args.q.0;
-    if q.len() != ARM_DOF {
-        bail!(
-            "--q needs {ARM_DOF} comma-separated joint positions (rad), got {}: {:?}",
-            q.len(),
-            q
-        );
-    }
     let base = match args.base.as_ref().map(|b| b.0.as_slice()) {
         None => BasePose::default(),
         Some(&[x, y, alpha]) => BasePose::new(x, y, alpha),
@@ -49,6 +75,30 @@ pub fn run(args: &InspectArgs, out: &mut dyn Write) -> anyhow::Result<()> {
         gripper: args.gripper_link.clone(),
         camera: args.camera_link.clone(),
     };
+    check_links(&robot, &names, &source)?;
+    // The model first, so that a wrong --q is answered with what the model has.
+    let arm = SerialChain::from_urdf(&robot, &names.arm_base, &names.flange)
+        .with_context(|| format!("in URDF {source}"))?;
+    if arm.dof() != ARM_DOF {
+        let joints: Vec<&str> = arm.joints().iter().map(|j| j.name.as_str()).collect();
+        bail!(
+            "the arm of {source} ({} to {}) has {} joints ({}); hvs supports arms of {ARM_DOF} joints only (the paper's UR5)",
+            names.arm_base,
+            names.flange,
+            arm.dof(),
+            joints.join(", ")
+        );
+    }
+    let q = &args.q.0;
+    if q.len() != ARM_DOF {
+        let joints: Vec<&str> = arm.joints().iter().map(|j| j.name.as_str()).collect();
+        bail!(
+            "--q needs {ARM_DOF} comma-separated joint positions (rad), one for each of {}; got {}: {:?}",
+            joints.join(", "),
+            q.len(),
+            q
+        );
+    }
     let mm = MobileManipulator::from_urdf(&robot, &names)
         .with_context(|| format!("in URDF {source}"))?;
     let q = ArmJoints::from_column_slice(q);

@@ -372,9 +372,19 @@ pub fn velocities(path: &Path, e: &EpisodeResult) -> anyhow::Result<()> {
     })
 }
 
-/// Fig. 6: distance of the gripper to the grasp pose against time while servoing (the plateau
-/// is the pre-grasp way point, 0.15 m back), one line per episode.
+/// Fig. 6: distance of the gripper to the grasp pose against time while servoing (with a
+/// pre-grasp way point, the plateau is the way point), one line per episode.
 pub fn distance(path: &Path, episodes: &[&EpisodeResult]) -> anyhow::Result<()> {
+    let waypoint = episodes.iter().any(|e| {
+        e.samples
+            .iter()
+            .any(|s| s.phase == hvs_control::grasp::Phase::PreGrasp)
+    });
+    let title = if waypoint {
+        "Fig. 6: gripper-to-grasp-pose distance (plateau: the pre-grasp way point)"
+    } else {
+        "Fig. 6: gripper-to-grasp-pose distance (straight to the grasp pose)"
+    };
     save_png(path, (1100, 600), |root| {
         let series: Vec<Series> = episodes
             .iter()
@@ -389,13 +399,7 @@ pub fn distance(path: &Path, episodes: &[&EpisodeResult]) -> anyhow::Result<()> 
                 )
             })
             .collect();
-        line_chart(
-            root,
-            "Fig. 6: gripper-to-grasp-pose distance (plateau: the pre-grasp way point)",
-            "time (s)",
-            "distance (m)",
-            &series,
-        )
+        line_chart(root, title, "time (s)", "distance (m)", &series)
     })
 }
 

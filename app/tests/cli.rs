@@ -92,7 +92,7 @@ fn inspect_rejects_bad_input_with_clear_messages() {
     assert_clean_error(&hvs(&["inspect"]), "--q");
     assert_clean_error(
         &hvs(&["inspect", "--q", Q, "--flange-link", "tool9"]),
-        "link `tool9` is not in robot",
+        "has no link `tool9` (given to --flange-link). Its links: base_footprint,",
     );
     assert_clean_error(
         &hvs(&["inspect", "--q", Q, "--urdf", "/nonexistent/robot.urdf"]),
@@ -111,7 +111,7 @@ fn inspect_rejects_bad_input_with_clear_messages() {
     std::fs::write(&arm_only, "<robot name='solo'><link name='base'/></robot>").unwrap();
     assert_clean_error(
         &hvs(&["inspect", "--q", Q, "--urdf", arm_only.to_str().unwrap()]),
-        "link `ur5_base_link` is not in robot `solo`",
+        "no link `ur5_base_link` (the default of --arm-base-link; pass --arm-base-link with your model's link)",
     );
     std::fs::remove_dir_all(&dir).unwrap();
 }
@@ -368,4 +368,59 @@ fn impossible_settings_are_refused_with_file_line_and_key() {
         assert_clean_error(&o, needle);
         assert_clean_error(&o, "s.toml");
     }
+}
+
+/// A user's own model: a 7-joint arm is refused with what the model has (before --q is read),
+/// and a default link name missing from the model says which flag to pass and lists the links.
+#[test]
+fn inspect_says_what_a_users_model_has() {
+    let dir = temp_dir("models");
+    let urdf = hvs_assets::MOBILE_MANIPULATOR_URDF;
+    let seven = urdf
+        .replace(
+            "<joint name=\"flange_joint\" type=\"fixed\">",
+            "<joint name=\"wrist_4_joint\" type=\"revolute\"><parent link=\"wrist_3_link\"/><child link=\"wrist_4_link\"/><origin xyz=\"0 0 0\" rpy=\"0 0 0\"/><axis xyz=\"0 0 1\"/><limit lower=\"-3\" upper=\"3\" effort=\"10\" velocity=\"1\"/></joint><link name=\"wrist_4_link\"/><joint name=\"flange_joint\" type=\"fixed\">",
+        )
+        .replacen(
+            "<parent link=\"wrist_3_link\"/>\n    <child link=\"flange\"/>",
+            "<parent link=\"wrist_4_link\"/>\n    <child link=\"flange\"/>",
+            1,
+        );
+    assert_ne!(seven, urdf);
+    let p = dir.join("seven.urdf");
+    std::fs::write(&p, &seven).unwrap();
+    let o = hvs(&[
+        "inspect",
+        "--urdf",
+        &p.display().to_string(),
+        "--q",
+        "0,0,0,0,0,0,0",
+    ]);
+    assert_clean_error(&o, "has 7 joints");
+    assert_clean_error(&o, "wrist_4_joint); hvs supports arms of 6 joints only");
+
+    let p = dir.join("renamed.urdf");
+    std::fs::write(&p, urdf.replace("base_footprint", "my_base")).unwrap();
+    let o = hvs(&["inspect", "--urdf", &p.display().to_string(), "--q", Q]);
+    assert_clean_error(
+        &o,
+        "no link `base_footprint` (the default of --base-link; pass --base-link",
+    );
+    assert_clean_error(&o, "Its links: my_base, chassis_link");
+    let o = hvs(&[
+        "inspect",
+        "--urdf",
+        &p.display().to_string(),
+        "--q",
+        Q,
+        "--base-link",
+        "my_base",
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+
+    let o = hvs(&["inspect", "--q", "0,0,0"]);
+    assert_clean_error(
+        &o,
+        "one for each of shoulder_pan_joint, shoulder_lift_joint",
+    );
 }

@@ -45,6 +45,13 @@ fn run_writes_log_summary_figures_and_frames_and_never_overwrites() {
     let text = hvs(&args).unwrap();
     assert!(text.contains("did not converge: timed out"), "{text}");
     let csv = std::fs::read_to_string(out.join("run.csv")).unwrap();
+    // The clock is the period count times the period: exact in the decimals configured (no
+    // `19.10000090720132` from accumulated single-precision steps).
+    for (i, line) in csv.lines().skip(1).enumerate() {
+        let t = line.split(',').next().unwrap();
+        let expected = format!("{}", i as f64 / 10.0);
+        assert_eq!(t, expected, "row {i}: t = {t}");
+    }
     let header: Vec<&str> = csv.lines().next().unwrap().split(',').collect();
     for column in [
         "t",
