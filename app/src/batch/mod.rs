@@ -3,7 +3,7 @@
 //! batch resumes where it stopped); reports a CI job can gate on. `--shard I/K` runs a part of
 //! the batch (for an array job on a cluster), and `hvs merge` puts the parts together.
 
-use std::collections::{BTreeMap, BTreeSet, VecDeque};
+use std::collections::{BTreeSet, VecDeque};
 use std::io::Write;
 use std::path::{Path, PathBuf};
 use std::sync::Mutex;
@@ -260,12 +260,18 @@ fn error_record(
     started: std::time::Instant,
 ) -> EpisodeRecord {
     let draw = base.draw_episode(model, seed, task.index).ok();
+    let cell = (task.index % base.randomize.cells() as u64) as usize;
     EpisodeRecord {
         index: task.index,
         method: task.method.name().into(),
         seed: hvs_sim::randomize::episode_seed(seed, task.index),
-        cell: (task.index % base.randomize.cells() as u64) as usize,
-        cell_values: BTreeMap::new(),
+        cell,
+        cell_values: base
+            .randomize
+            .cell_values(cell)
+            .into_iter()
+            .map(|(k, v)| (k.to_owned(), v))
+            .collect(),
         redraws: draw.as_ref().map_or(0, |d| d.1.redraws),
         marker_in_view_at_start: draw.as_ref().is_some_and(|d| d.1.marker_in_view),
         params: draw
