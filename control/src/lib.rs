@@ -24,6 +24,7 @@
 
 pub use error::{Error, Result};
 
+pub mod calibration;
 pub mod camera;
 pub mod frames;
 pub mod free_camera;
