@@ -42,6 +42,9 @@ pub enum Command {
     /// Merge the outputs of batch shards into one batch with its reports.
     #[command(after_help = EXIT_STATUS_BATCH)]
     Merge(MergeArgs),
+    /// Hand-eye calibration: collect poses, then solve for the camera's mount on the gripper.
+    #[command(subcommand)]
+    Calibrate(CalibrateCommand),
 }
 
 const EXIT_STATUS_RUN: &str = "Exit status: 0 the grasp pose was reached and the bottle is held; \
@@ -89,6 +92,59 @@ pub struct BatchArgs {
     /// Start over: remove this batch's records and reports in DIR instead of resuming.
     #[arg(long)]
     pub force: bool,
+}
+
+/// `hvs calibrate`.
+#[derive(Debug, Subcommand)]
+pub enum CalibrateCommand {
+    /// Move the arm through poses that see the marker and record them (DIR/hand_eye_poses.json).
+    Collect(CollectArgs),
+    /// Solve AX = XB from the recorded poses, refine, and write DIR/hand_eye.toml.
+    HandEye(HandEyeArgs),
+}
+
+/// `hvs calibrate collect`.
+#[derive(Debug, Args)]
+pub struct CollectArgs {
+    /// Collect on the simulator, from this scenario (default: the embedded paper scenario).
+    #[arg(long, value_name = "SCENARIO.toml", num_args = 0..=1, required = true)]
+    pub sim: Option<Option<PathBuf>>,
+    /// Number of poses.
+    #[arg(long, default_value_t = 15)]
+    pub poses: usize,
+    /// Output directory.
+    #[arg(long, value_name = "DIR")]
+    pub out: PathBuf,
+    /// Overwrite DIR/hand_eye_poses.json.
+    #[arg(long)]
+    pub force: bool,
+}
+
+/// `hvs calibrate hand-eye`.
+#[derive(Debug, Args)]
+pub struct HandEyeArgs {
+    /// The directory `hvs calibrate collect` wrote.
+    pub dir: PathBuf,
+    /// The closed form that starts the refinement.
+    #[arg(long, value_enum, default_value_t = HandEyeMethodName::Park)]
+    pub method: HandEyeMethodName,
+    /// Print one JSON object.
+    #[arg(long)]
+    pub json: bool,
+    /// Overwrite DIR/hand_eye.toml.
+    #[arg(long)]
+    pub force: bool,
+}
+
+/// The hand-eye closed forms by name.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub enum HandEyeMethodName {
+    /// Tsai & Lenz (1989).
+    Tsai,
+    /// Park & Martin (1994).
+    Park,
+    /// Daniilidis (1999), dual quaternions.
+    Daniilidis,
 }
 
 /// `hvs merge`.

@@ -6,6 +6,7 @@
 use std::io::Write;
 
 pub mod batch;
+pub mod calibrate;
 pub mod cli;
 pub mod compare;
 pub mod detect;
@@ -52,5 +53,23 @@ pub fn run(cli: &cli::Cli, out: &mut dyn Write) -> anyhow::Result<Outcome> {
         cli::Command::Compare(args) => compare::run(args, out),
         cli::Command::Batch(args) => batch::run(args, out),
         cli::Command::Merge(args) => batch::merge::run(args, out),
+        cli::Command::Calibrate(cli::CalibrateCommand::Collect(args)) => {
+            let scenario = snapshot::load_scenario(args.sim.as_ref().and_then(|s| s.as_deref()))?;
+            done(calibrate::collect_sim(
+                &scenario, args.poses, &args.out, args.force, out,
+            ))
+        }
+        cli::Command::Calibrate(cli::CalibrateCommand::HandEye(args)) => {
+            let method = match args.method {
+                cli::HandEyeMethodName::Tsai => hvs_control::calibration::HandEyeMethod::Tsai,
+                cli::HandEyeMethodName::Park => hvs_control::calibration::HandEyeMethod::Park,
+                cli::HandEyeMethodName::Daniilidis => {
+                    hvs_control::calibration::HandEyeMethod::Daniilidis
+                }
+            };
+            done(calibrate::hand_eye(
+                &args.dir, method, args.json, args.force, out,
+            ))
+        }
     }
 }
