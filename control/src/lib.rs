@@ -26,6 +26,8 @@ pub use error::{Error, Result};
 
 pub mod calibration;
 pub mod camera;
+pub mod camera_file;
+pub mod distortion;
 pub mod frames;
 pub mod free_camera;
 pub mod gain;

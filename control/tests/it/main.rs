@@ -4,6 +4,7 @@
 
 mod finite_differences;
 mod free_camera;
+mod reference_distortion;
 mod reference_hand_eye;
 mod reference_kinematics;
 mod reference_numeric;
