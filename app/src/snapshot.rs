@@ -4,7 +4,7 @@ use std::io::Write;
 
 use anyhow::Context;
 use hvs_control::vision::MarkerModel;
-use hvs_sim::render::SceneGeometry;
+use hvs_sim::render::{Lens, SceneGeometry};
 use hvs_sim::{Scenario, SimWorld};
 use nalgebra::Point3;
 use serde_json::json;
@@ -29,8 +29,22 @@ pub fn run(args: &SnapshotArgs, out: &mut dyn Write) -> anyhow::Result<()> {
     let world = SimWorld::new(&scenario)?;
     let geometry = SceneGeometry::new(&world);
     let k = scenario.intrinsics();
-    let mut renderer = scenario.renderer()?;
-    let image = world.render_camera(&geometry, &mut renderer, &mut Vec::new())?;
+    // Through the scenario's lens, if it distorts: a pinhole canvas remapped.
+    let distortion = scenario.distortion();
+    let lens = match &distortion {
+        Some(d) => Some(Lens::new(&k, d).context("the lens model does not invert over the image")?),
+        None => None,
+    };
+    let canvas = lens.as_ref().map_or(k, |l| l.canvas);
+    let mut renderer = scenario.renderer_of_size(canvas.width, canvas.height)?;
+    let camera = world
+        .true_world_from_camera()
+        .context("the robot has no camera link")?;
+    let image = world.render_view(&geometry, &mut renderer, &camera, &canvas, &mut Vec::new())?;
+    let image = match &lens {
+        Some(l) => l.remap_rgb(&image),
+        None => image,
+    };
     image
         .save(&args.out)
         .with_context(|| format!("cannot write {}", args.out.display()))?;
@@ -43,6 +57,7 @@ pub fn run(args: &SnapshotArgs, out: &mut dyn Write) -> anyhow::Result<()> {
     let project = |x: f64, y: f64| {
         let p = camera_from_marker * Point3::new(x, y, 0.0);
         let px = k.project(&p);
+        let px = distortion.map_or(px, |d| d.distort_pixel(&k, &px));
         vec![px.x, px.y]
     };
     let m = camera_from_marker.to_homogeneous();
@@ -53,6 +68,7 @@ pub fn run(args: &SnapshotArgs, out: &mut dyn Write) -> anyhow::Result<()> {
         "width": k.width,
         "height": k.height,
         "intrinsics_fx_fy_cx_cy": [k.fx, k.fy, k.cx, k.cy],
+        "distortion_k1_k2_p1_p2_k3": distortion.map(|d| d.coefficients()),
         "camera_from_marker": (0..4).map(|r| (0..4).map(|c| m[(r, c)]).collect::<Vec<_>>()).collect::<Vec<_>>(),
         "points": marker.centres.iter().map(|c| project(c.x, c.y)).collect::<Vec<_>>(),
         "corners": (0..4).flat_map(|s| marker.square_corners(s)).map(|c| project(c.x, c.y)).collect::<Vec<_>>(),

@@ -108,6 +108,11 @@ pub trait Robot: Arm + MobileBase + Gripper {
 pub trait Camera {
     /// The intrinsics of the frames.
     fn intrinsics(&self) -> Intrinsics;
+    /// The lens distortion of the frames, when they are not undistorted images (default: none).
+    /// The servo loop undistorts the points it detects.
+    fn distortion(&self) -> Option<crate::distortion::Distortion> {
+        None
+    }
     /// The newest frame, `None` when no new frame has come since the last call.
     fn latest_frame(&mut self) -> Result<Option<Frame>>;
 }

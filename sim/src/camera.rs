@@ -5,7 +5,9 @@ use hvs_control::camera::Intrinsics;
 use hvs_control::robot::{Camera, Frame};
 
 use crate::noise::ImageNoise;
-use crate::render::{Readback, RenderError, Renderer, SceneGeometry, Vertex};
+use hvs_control::distortion::Distortion;
+
+use crate::render::{Lens, Readback, RenderError, Renderer, SceneGeometry, Vertex};
 use crate::world::SimWorld;
 
 /// hvs-control's [`Camera`] for the simulator. It renders with the scenario's true intrinsics
@@ -15,9 +17,13 @@ pub struct SimCamera {
     renderer: Renderer,
     geometry: SceneGeometry,
     scratch: Vec<Vertex>,
-    /// What the renderer draws with, and what the loop is told.
+    /// What the renderer draws with (the pinhole canvas of a distorting lens), and what the loop
+    /// is told.
     true_intrinsics: Intrinsics,
     intrinsics: Intrinsics,
+    /// The lens, when the scenario's camera distorts.
+    lens: Option<Lens>,
+    distortion: Option<Distortion>,
     /// Frames exposed but not yet delivered, oldest first, with their delivery times.
     in_flight: std::collections::VecDeque<(f64, Frame)>,
     latency_secs: f64,
@@ -51,16 +57,30 @@ impl SimCamera {
     /// batch worker keeps one renderer for all its episodes), else with a new one.
     pub fn with_renderer(world: &SimWorld, renderer: Option<Renderer>) -> crate::Result<Self> {
         let scenario = world.scenario();
+        let distortion = scenario.distortion();
+        let lens = match &distortion {
+            Some(d) => Some(Lens::new(&scenario.intrinsics(), d).ok_or_else(|| {
+                scenario.setting_error(
+                    "camera",
+                    "distortion",
+                    "the lens model does not invert over the image",
+                )
+            })?),
+            None => None,
+        };
+        let canvas = lens.as_ref().map_or(scenario.intrinsics(), |l| l.canvas);
         let renderer = match renderer {
-            Some(r) if r.size() == (scenario.camera.size[0], scenario.camera.size[1]) => r,
-            _ => scenario.renderer()?,
+            Some(r) if r.size() == (canvas.width, canvas.height) => r,
+            _ => scenario.renderer_of_size(canvas.width, canvas.height)?,
         };
         Ok(Self {
             renderer,
             geometry: SceneGeometry::new(world),
             scratch: Vec::new(),
-            true_intrinsics: scenario.intrinsics(),
+            true_intrinsics: canvas,
             intrinsics: scenario.controller_intrinsics(),
+            lens,
+            distortion,
             in_flight: std::collections::VecDeque::new(),
             latency_secs: f64::from(scenario.camera.latency_periods) * scenario.servo.period,
             pending: None,
@@ -103,6 +123,10 @@ impl SimCamera {
             &mut self.scratch,
             readback,
         )?;
+        if let Some(lens) = &self.lens {
+            frame.grey = lens.remap_grey(&frame.grey);
+            frame.colour = frame.colour.map(|c| lens.remap_rgb(&c));
+        }
         if self.brightness != 0.0 || self.contrast != 1.0 {
             let (b, c) = (self.brightness, self.contrast);
             let adjust = |p: &mut u8| {
@@ -181,6 +205,10 @@ impl SimCamera {
 impl Camera for SimCamera {
     fn intrinsics(&self) -> Intrinsics {
         self.intrinsics
+    }
+
+    fn distortion(&self) -> Option<Distortion> {
+        self.distortion
     }
 
     fn latest_frame(&mut self) -> hvs_control::Result<Option<Frame>> {

@@ -126,18 +126,23 @@ fn run_with(method: Method, edit: impl FnOnce(&mut Scenario)) -> EpisodeResult {
         .unwrap()
 }
 
-/// A camera slower than the loop (7 Hz), faster (15 Hz), or losing a fifth of its frames: the
-/// loop coasts on its Kalman prediction through the periods without a frame, and grasps in
-/// about the time of the 10 Hz camera (32.6 s). Before coasting, the 7 Hz camera stopped the
-/// robot in every period without a frame and took 46.6 s.
+/// A camera slower than the loop (7 Hz), faster (15 Hz), losing a fifth of its frames, or seeing
+/// through a distorting lens: the loop coasts on its Kalman prediction through the periods
+/// without a frame, undistorts what it detects, and grasps in about the time of the 10 Hz
+/// pinhole camera (32.6 s). Before coasting, the 7 Hz camera stopped the robot in every period
+/// without a frame and took 46.6 s.
 #[test]
 fn slow_fast_and_lossy_cameras_all_grasp() {
     type Edit = fn(&mut Scenario);
-    let cases: [(&str, Edit); 3] = [
+    let cases: [(&str, Edit); 4] = [
         ("7 Hz camera", |s| s.camera.rate_hz = 7.0),
         ("15 Hz camera", |s| s.camera.rate_hz = 15.0),
         ("20 % of frames dropped", |s| {
             s.camera.drop_probability = 0.2
+        }),
+        // A ZED-like lens: rendered through, undistorted by the loop.
+        ("ZED-like lens distortion", |s| {
+            s.camera.distortion = [-0.17, 0.025, 3e-4, -2e-4, 0.0];
         }),
     ];
     let results: Vec<(&str, EpisodeResult)> = std::thread::scope(|s| {

@@ -216,10 +216,21 @@ impl ServoLoop {
         let clock = Instant::now();
         let found = detect(&frame.image, &self.marker, &self.detector);
         timing.detect_secs = clock.elapsed().as_secs_f64();
-        let found = match found {
+        let mut found = match found {
             Ok(found) => found,
             Err(reason) => return Ok(Err(reason.to_string())),
         };
+        // A distorting lens: the ideal pinhole pixels of what was detected, for the pose and the
+        // interaction matrix.
+        if let Some(d) = camera.distortion() {
+            let ideal = found.points.map(|p| d.undistort_pixel(k, &p));
+            if ideal.iter().any(Option::is_none) {
+                return Ok(Err(
+                    "a detected point lies where the lens model does not invert".into(),
+                ));
+            }
+            found.points = ideal.map(|p| p.unwrap_or_default());
+        }
         let clock = Instant::now();
         let pose = solve_planar_pose(
             &self.marker.centres,

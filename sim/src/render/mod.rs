@@ -8,9 +8,11 @@
 pub use gpu::{
     FrameInputs, Readback, RenderError, RenderedFrame, Renderer, SCENE_WGSL, Vertex, projection,
 };
+pub use lens::Lens;
 pub use scene::{MARKER_LEVELS, SceneGeometry};
 
 mod gpu;
+mod lens;
 mod readback;
 mod scene;
 mod uniform;

@@ -161,6 +161,9 @@ pub struct CameraSetup {
     pub brightness: f64,
     /// Gain of the grey levels about mid-grey (128) before the sensor noise (default: 1).
     pub contrast: f64,
+    /// Lens distortion, plumb-bob `[k1, k2, p1, p2, k3]` (default: none). The renderer draws
+    /// through it and the camera reports it, so the loop undistorts what it detects.
+    pub distortion: [f64; 5],
     /// Simulated time from which the camera delivers nothing more (s) (default: never).
     pub fails_at_s: Option<f64>,
 }
@@ -345,6 +348,7 @@ impl Default for CameraSetup {
             latency_periods: 0,
             brightness: 0.0,
             contrast: 1.0,
+            distortion: [0.0; 5],
             fails_at_s: None,
         }
     }
@@ -470,7 +474,13 @@ impl Scenario {
     /// error about `[camera] size`.
     pub fn renderer(&self) -> Result<crate::render::Renderer> {
         let [w, h] = self.camera.size;
-        crate::render::Renderer::new(w, h).map_err(|e| match e {
+        self.renderer_of_size(w, h)
+    }
+
+    /// A renderer of `width` x `height` (a distorting lens's canvas), errors as
+    /// [`Scenario::renderer`].
+    pub fn renderer_of_size(&self, width: u32, height: u32) -> Result<crate::render::Renderer> {
+        crate::render::Renderer::new(width, height).map_err(|e| match e {
             e @ crate::render::RenderError::TooLarge { .. } => {
                 self.setting_error("camera", "size", e)
             }
@@ -511,6 +521,13 @@ impl Scenario {
     /// placement_error` (what the simulator builds and renders).
     pub fn true_world_from_marker(&self) -> Isometry3<f64> {
         self.world_from_marker() * pose_error(&self.marker.placement_error)
+    }
+
+    /// The lens distortion (`None` when all coefficients are zero).
+    pub fn distortion(&self) -> Option<hvs_control::distortion::Distortion> {
+        hvs_control::distortion::Distortion::from_coefficients(&self.camera.distortion)
+            .ok()
+            .filter(|d| !d.is_zero())
     }
 
     /// The intrinsics the controller uses: the true ones with `[controller]` focal_scale and

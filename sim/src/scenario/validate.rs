@@ -163,6 +163,32 @@ impl Scenario {
         if !finite(&self.marker.placement_error) {
             return fail("marker", "placement_error", "must be finite".into());
         }
+        match hvs_control::distortion::Distortion::from_coefficients(&self.camera.distortion) {
+            Err(e) => return fail("camera", "distortion", e.to_string()),
+            Ok(d) if !d.is_zero() => {
+                // The lens must be invertible over the whole image: check its border.
+                let k = self.intrinsics();
+                let (w, h) = (f64::from(k.width - 1), f64::from(k.height - 1));
+                let border = (0..=100).flat_map(|i| {
+                    let f = f64::from(i) / 100.0;
+                    [(f * w, 0.0), (f * w, h), (0.0, f * h), (w, f * h)]
+                });
+                for (u, v) in border {
+                    if d.undistort_pixel(&k, &nalgebra::Vector2::new(u, v))
+                        .is_none()
+                    {
+                        return fail(
+                            "camera",
+                            "distortion",
+                            format!(
+                                "the lens model does not invert at pixel ({u:.0}, {v:.0}): too strong for this image"
+                            ),
+                        );
+                    }
+                }
+            }
+            Ok(_) => {}
+        }
         if let Err((parameter, why)) = self.randomize.check() {
             return fail("randomize", parameter, why);
         }

@@ -8,5 +8,6 @@ const PHYSICS: [(f64, usize); 2] = [(1000.0, 1), (500.0, 2)];
 
 mod base;
 mod grasp;
+mod lens;
 mod physics;
 mod render;
