@@ -294,6 +294,10 @@ pub struct DetectArgs {
     /// Camera intrinsics in pixels: FX,FY,CX,CY.
     #[arg(long, value_name = "FX,FY,CX,CY", default_value = "700,700,640,360", allow_hyphen_values = true, value_parser = parse_list)]
     pub intrinsics: NumberList,
+    /// A camera calibration file (OpenCV YAML/JSON, ROS camera_info YAML): its intrinsics
+    /// replace --intrinsics, and its lens distortion is taken out of the points before the pose.
+    #[arg(long, value_name = "FILE", conflicts_with = "intrinsics")]
+    pub calibration: Option<PathBuf>,
     /// Marker description (TOML: board_size, square_side, centres); default: the paper's board.
     #[arg(long, value_name = "FILE.toml")]
     pub marker: Option<PathBuf>,

@@ -4,6 +4,7 @@ use std::io::Write;
 
 use anyhow::{Context, bail};
 use hvs_control::camera::Intrinsics;
+use hvs_control::camera_file::read_camera_calibration;
 use hvs_control::vision::{DetectorConfig, MarkerModel, PoseSettings, detect, solve_planar_pose};
 use nalgebra::Vector2;
 use serde_json::{Value, json};
@@ -35,7 +36,31 @@ pub fn run(args: &DetectArgs, out: &mut dyn Write) -> anyhow::Result<()> {
         .with_context(|| format!("cannot decode image {}", args.image.display()))?
         .to_luma8();
     let (width, height) = image.dimensions();
-    let k = Intrinsics::new(fx, fy, cx, cy, width.max(1), height.max(1)).context("--intrinsics")?;
+    // A calibration file (OpenCV YAML/JSON, ROS camera_info) replaces --intrinsics and brings
+    // the lens distortion, which is taken out of the detected points before the pose.
+    let (k, distortion) = match &args.calibration {
+        Some(path) => {
+            let text = std::fs::read_to_string(path)
+                .with_context(|| format!("cannot read calibration file {}", path.display()))?;
+            let c =
+                read_camera_calibration(&text, &path.display().to_string(), Some((width, height)))?;
+            if (c.intrinsics.width, c.intrinsics.height) != (width, height) {
+                bail!(
+                    "{} is for {}x{} images, {} is {width}x{height}",
+                    path.display(),
+                    c.intrinsics.width,
+                    c.intrinsics.height,
+                    args.image.display()
+                );
+            }
+            (c.intrinsics, c.distortion)
+        }
+        None => (
+            Intrinsics::new(fx, fy, cx, cy, width.max(1), height.max(1)).context("--intrinsics")?,
+            None,
+        ),
+    };
+    let (fx, fy, cx, cy) = (k.fx, k.fy, k.cx, k.cy);
 
     let pairs = |pts: &mut dyn Iterator<Item = &Vector2<f64>>| {
         Value::from(pts.map(|p| vec![p.x, p.y]).collect::<Vec<_>>())
@@ -56,14 +81,28 @@ pub fn run(args: &DetectArgs, out: &mut dyn Write) -> anyhow::Result<()> {
             report["points"] = pairs(&mut found.points.iter());
             report["corners"] = pairs(&mut found.all_corners());
             report["layout_rms_px"] = json!(found.layout_rms_px);
-            match solve_planar_pose(
-                &marker.centres,
-                &found.points,
-                &k,
-                None,
-                &PoseSettings::default(),
-            ) {
-                Ok(pose) => {
+            let ideal: Option<[Vector2<f64>; 4]> = match &distortion {
+                None => Some(found.points),
+                Some(d) => {
+                    let u = found.points.map(|p| d.undistort_pixel(&k, &p));
+                    u.iter()
+                        .all(Option::is_some)
+                        .then(|| u.map(|p| p.unwrap_or_default()))
+                }
+            };
+            if let (Some(d), Some(ideal)) = (&distortion, &ideal) {
+                report["distortion_k1_k2_p1_p2_k3"] = json!(d.coefficients());
+                report["undistorted_points"] = pairs(&mut ideal.iter());
+            }
+            let pose = ideal.map(|ideal| {
+                solve_planar_pose(&marker.centres, &ideal, &k, None, &PoseSettings::default())
+            });
+            match pose {
+                None => {
+                    report["pose_error"] =
+                        json!("a point lies where the lens model does not invert");
+                }
+                Some(Ok(pose)) => {
                     let m = pose.camera_from_marker.to_homogeneous();
                     report["camera_from_marker"] = Value::from(
                         (0..4)
@@ -74,7 +113,7 @@ pub fn run(args: &DetectArgs, out: &mut dyn Write) -> anyhow::Result<()> {
                     report["ambiguity_ratio"] = json!(pose.ambiguity_ratio());
                     report["alternative_rms_px"] = json!(pose.alternative.map(|(_, rms)| rms));
                 }
-                Err(e) => report["pose_error"] = json!(e.to_string()),
+                Some(Err(e)) => report["pose_error"] = json!(e.to_string()),
             }
         }
     }

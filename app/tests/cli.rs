@@ -424,3 +424,68 @@ fn inspect_says_what_a_users_model_has() {
         "one for each of shoulder_pan_joint, shoulder_lift_joint",
     );
 }
+
+/// A view through a ZED-like lens (`hvs snapshot` of a scenario with `[camera] distortion`):
+/// `hvs detect --calibration` with the lens's OpenCV YAML gives the true distance, without it the
+/// pose is millimetres off; a bad calibration file is a clear error.
+#[test]
+fn detect_takes_the_lens_out_with_a_calibration_file() {
+    let dir = temp_dir("lens");
+    let scenario = dir.join("zed.toml");
+    let goal = "[robot]\nbase = [0.0, -1.15, 1.5707963267948966]\njoints = [2.8827367027515476, -1.2735526433482895, 2.2321252392140316, -1.6770811057720414, 1.374039284832263, -2.9722863259131644]\n";
+    std::fs::write(
+        &scenario,
+        format!("[camera]\ndistortion = [-0.17, 0.025, 0.0003, -0.0002, 0.0]\n{goal}"),
+    )
+    .unwrap();
+    let png = dir.join("view.png");
+    let o = Command::new(env!("CARGO_BIN_EXE_hvs"))
+        .args([
+            "snapshot",
+            &scenario.display().to_string(),
+            "--out",
+            &png.display().to_string(),
+        ])
+        .env(
+            "WGPU_BACKEND",
+            std::env::var("WGPU_BACKEND").unwrap_or("gl".into()),
+        )
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", stderr(&o));
+    let truth: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(dir.join("view.json")).unwrap()).unwrap();
+    let z_true = truth["camera_from_marker"][2][3].as_f64().unwrap();
+    let yaml = dir.join("zed.yml");
+    std::fs::write(&yaml, "%YAML:1.0\n---\nimage_width: 1280\nimage_height: 720\ncamera_matrix: !!opencv-matrix\n   rows: 3\n   cols: 3\n   dt: d\n   data: [ 700., 0., 640., 0., 700., 360., 0., 0., 1. ]\ndistortion_coefficients: !!opencv-matrix\n   rows: 1\n   cols: 5\n   dt: d\n   data: [ -0.17, 0.025, 3.0e-04, -2.0e-04, 0. ]\n").unwrap();
+    let z = |extra: &[&str]| {
+        let mut args = vec!["detect", png.to_str().unwrap(), "--json"];
+        args.extend_from_slice(extra);
+        let o = hvs(&args);
+        assert!(o.status.success(), "{}", stderr(&o));
+        let v: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+        v["camera_from_marker"][2][3].as_f64().unwrap()
+    };
+    let with = z(&["--calibration", yaml.to_str().unwrap()]);
+    let without = z(&[]);
+    assert!(
+        (with - z_true).abs() < 1e-3,
+        "with the lens: {with} m, truth {z_true} m"
+    );
+    assert!(
+        (without - z_true).abs() > 2e-3,
+        "without the lens: {without} m, truth {z_true} m"
+    );
+    std::fs::write(
+        &yaml,
+        "camera_matrix: {rows: 3, cols: 3, data: [1, 2, 3]}\n",
+    )
+    .unwrap();
+    let o = hvs(&[
+        "detect",
+        png.to_str().unwrap(),
+        "--calibration",
+        yaml.to_str().unwrap(),
+    ]);
+    assert_clean_error(&o, "`camera_matrix` must be 3x3, got 3 values");
+}
