@@ -79,6 +79,16 @@ pub enum Error {
         /// Why it is invalid.
         reason: String,
     },
+    /// A robot driver reported a fault: connection lost, stale data, a protective or emergency
+    /// stop, a refused command. The driver's own error type says which (for the UR arm,
+    /// `hvs_hardware::Error`, also kept by the driver as its last fault).
+    #[error("{device}: {message}")]
+    Device {
+        /// The driver (`"ur arm"`, ...).
+        device: String,
+        /// What happened, in the driver's words.
+        message: String,
+    },
     /// A marker description file is invalid.
     #[error("marker file {source_name}: {message}")]
     MarkerFile {
