@@ -1,0 +1,19 @@
+//! The UR arm: its mode numbers, the control program and its upload, the state the driver
+//! reads, and the [`UrArm`] driver.
+
+pub use arm::{CommandReport, UrArm, UrArmConfig, limit_speeds};
+pub use modes::{RobotMode, RuntimeState, SafetyMode};
+pub use program::{
+    ACCELERATION_REGISTER, CONTROL_PROGRAM_TEMPLATE, DEFAULT_ACCELERATION, FIRST_SPEED_REGISTER,
+    MAX_ACCELERATION, MODE_REGISTER, MODE_SPEEDJ, MODE_STOP, PROGRAM_NAME, PROGRAM_STATE_REGISTER,
+    PROGRAM_STATE_SPEEDJ, PROGRAM_STATE_STOPPED, SEQUENCE_ECHO_REGISTER, SEQUENCE_REGISTER,
+    WatchdogSetting, control_program, find_watchdog,
+};
+pub use secondary::{SECONDARY_PORT, send_program};
+pub use state::{ArmState, check_output_recipe, output_names};
+
+mod arm;
+mod modes;
+mod program;
+mod secondary;
+mod state;

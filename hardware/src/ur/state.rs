@@ -1,0 +1,155 @@
+//! The arm's state as the driver reads it: the output recipe it asks for, and one data
+//! package decoded into named fields.
+
+use std::time::Instant;
+
+use super::modes::{RobotMode, RuntimeState, SafetyMode};
+use super::program::{PROGRAM_STATE_REGISTER, SEQUENCE_ECHO_REGISTER};
+use crate::error::{Error, Result};
+use crate::rtde::{DataType, Recipe, Sample, Value};
+
+/// One data package from the arm's controller.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ArmState {
+    /// When the package arrived (this machine's clock).
+    pub received_at: Instant,
+    /// The controller's clock: seconds since it started (`timestamp`).
+    pub timestamp_secs: f64,
+    /// Joint positions (rad, `actual_q`).
+    pub actual_q: [f64; 6],
+    /// Joint velocities (rad/s, `actual_qd`).
+    pub actual_qd: [f64; 6],
+    /// Target joint positions (rad, `target_q`).
+    pub target_q: [f64; 6],
+    /// Target joint velocities (rad/s, `target_qd`).
+    pub target_qd: [f64; 6],
+    /// `robot_mode`.
+    pub robot_mode: RobotMode,
+    /// `safety_mode`.
+    pub safety_mode: SafetyMode,
+    /// `runtime_state`.
+    pub runtime_state: RuntimeState,
+    /// The speed slider times any reduced-mode scaling (`speed_scaling`, 0..1).
+    pub speed_scaling: f64,
+    /// The sequence number the control program last acted on.
+    pub program_sequence: i32,
+    /// The control program's state register.
+    pub program_state: i32,
+}
+
+/// The output recipe the driver sets up, in order.
+pub fn output_names() -> Vec<String> {
+    let mut names: Vec<String> = [
+        "timestamp",
+        "actual_q",
+        "actual_qd",
+        "target_q",
+        "target_qd",
+        "robot_mode",
+        "safety_mode",
+        "runtime_state",
+        "speed_scaling",
+    ]
+    .iter()
+    .map(|s| (*s).to_owned())
+    .collect();
+    names.push(format!("output_int_register_{SEQUENCE_ECHO_REGISTER}"));
+    names.push(format!("output_int_register_{PROGRAM_STATE_REGISTER}"));
+    names
+}
+
+const EXPECTED_TYPES: [DataType; 11] = [
+    DataType::Double,
+    DataType::Vector6d,
+    DataType::Vector6d,
+    DataType::Vector6d,
+    DataType::Vector6d,
+    DataType::Int32,
+    DataType::Int32,
+    DataType::Uint32,
+    DataType::Double,
+    DataType::Int32,
+    DataType::Int32,
+];
+
+/// Checks that the controller gave the recipe of [`output_names`] the types the driver
+/// decodes.
+pub fn check_output_recipe(recipe: &Recipe) -> Result<()> {
+    let names = output_names();
+    if recipe.fields.len() != names.len() {
+        return Err(Error::InvalidConfig {
+            name: "output recipe",
+            reason: format!("{} fields, expected {}", recipe.fields.len(), names.len()),
+        });
+    }
+    for ((name, actual), expected) in recipe.fields.iter().zip(EXPECTED_TYPES) {
+        if *actual != expected {
+            return Err(Error::VariableType {
+                name: name.clone(),
+                expected,
+                actual: *actual,
+            });
+        }
+    }
+    Ok(())
+}
+
+impl ArmState {
+    /// Decodes a sample of the recipe of [`output_names`] (checked by
+    /// [`check_output_recipe`]).
+    pub fn from_sample(sample: &Sample) -> Result<Self> {
+        let v = &sample.values;
+        let bad = |index: usize| Error::InvalidConfig {
+            name: "output recipe",
+            reason: format!("field {index} has an unexpected type"),
+        };
+        let vec6 = |i: usize| v.get(i).and_then(Value::as_vector6d).ok_or_else(|| bad(i));
+        let f64_at = |i: usize| v.get(i).and_then(Value::as_f64).ok_or_else(|| bad(i));
+        let i32_at = |i: usize| v.get(i).and_then(Value::as_i32).ok_or_else(|| bad(i));
+        let u32_at = |i: usize| v.get(i).and_then(Value::as_u32).ok_or_else(|| bad(i));
+        Ok(Self {
+            received_at: sample.received_at,
+            timestamp_secs: f64_at(0)?,
+            actual_q: vec6(1)?,
+            actual_qd: vec6(2)?,
+            target_q: vec6(3)?,
+            target_qd: vec6(4)?,
+            robot_mode: RobotMode::from_i32(i32_at(5)?),
+            safety_mode: SafetyMode::from_i32(i32_at(6)?),
+            runtime_state: RuntimeState::from_u32(u32_at(7)?),
+            speed_scaling: f64_at(8)?,
+            program_sequence: i32_at(9)?,
+            program_state: i32_at(10)?,
+        })
+    }
+
+    /// The safety verdict: `Ok` when the arm can follow commands, else the first reason it
+    /// cannot, in the order safety mode (emergency, protective, other stops), robot mode,
+    /// program.
+    pub fn check_motion_allowed(&self) -> Result<()> {
+        if self.safety_mode.is_emergency_stop() {
+            return Err(Error::EmergencyStop {
+                mode: self.safety_mode,
+            });
+        }
+        if self.safety_mode == SafetyMode::ProtectiveStop {
+            return Err(Error::ProtectiveStop);
+        }
+        if !self.safety_mode.allows_motion() {
+            return Err(Error::SafetyStop {
+                mode: self.safety_mode,
+            });
+        }
+        if self.robot_mode != RobotMode::Running {
+            return Err(Error::RobotNotRunning {
+                mode: self.robot_mode,
+            });
+        }
+        if self.runtime_state != RuntimeState::Playing {
+            return Err(Error::ProgramNotRunning {
+                state: self.runtime_state,
+            });
+        }
+        Ok(())
+    }
+}

@@ -1,0 +1,1 @@
+//! Integration tests of hvs-hardware (client against the emulator).
