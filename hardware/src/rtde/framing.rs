@@ -187,12 +187,7 @@ mod tests {
             let cut = cut.min(bytes.len());
             for part in [&bytes[..cut], &bytes[cut..]] {
                 buffer.push(part);
-                loop {
-                    match buffer.next_package() {
-                        Ok(Some(_)) => continue,
-                        Ok(None) | Err(_) => break,
-                    }
-                }
+                while let Ok(Some(_)) = buffer.next_package() {}
             }
         }
     }

@@ -1,8 +1,8 @@
 //! RTDE, UR's Real-Time Data Exchange (TCP port 30004), protocol version 2: the codec and a
 //! client.
 
+pub(crate) use client::connect_tcp;
 pub use client::{RTDE_PORT, RtdeClient, RtdeConfig, RtdeStream, Sample};
-pub(crate) use client::{connect_tcp, millis};
 pub use framing::{DEFAULT_MAX_PACKAGE_LEN, Fill, PackageBuffer};
 pub use protocol::{
     ClientMessage, ControllerMessage, ControllerVersion, FieldType, HEADER_LEN, MAX_PACKAGE_LEN,

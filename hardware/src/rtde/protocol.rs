@@ -403,14 +403,14 @@ impl ClientMessage {
             PackageType::TextMessage => ClientMessage::Text(TextMessage::decode(&mut r)?),
             PackageType::SetupOutputs => {
                 let frequency_hz = r.f64()?;
-                let names = split_list(utf8(r.rest(), "variable names")?);
+                let names = split_list(&utf8(r.rest(), "variable names")?);
                 ClientMessage::SetupOutputs {
                     frequency_hz,
                     names,
                 }
             }
             PackageType::SetupInputs => ClientMessage::SetupInputs {
-                names: split_list(utf8(r.rest(), "variable names")?),
+                names: split_list(&utf8(r.rest(), "variable names")?),
             },
             PackageType::Start => ClientMessage::Start,
             PackageType::Pause => ClientMessage::Pause,
@@ -538,7 +538,7 @@ impl ControllerMessage {
 
 fn decode_setup_reply(r: &mut ByteReader<'_>) -> Result<SetupReply, ProtocolError> {
     let recipe_id = r.u8()?;
-    let types = split_list(utf8(r.rest(), "variable types")?)
+    let types = split_list(&utf8(r.rest(), "variable types")?)
         .iter()
         .map(|name| FieldType::from_name(name))
         .collect::<Result<Vec<_>, _>>()?;
@@ -547,11 +547,11 @@ fn decode_setup_reply(r: &mut ByteReader<'_>) -> Result<SetupReply, ProtocolErro
 
 /// Splits a comma-separated list. One trailing comma is tolerated (SDU's ur_rtde sends
 /// `"a,b,"`); an empty list gives no names.
-pub fn split_list(text: String) -> Vec<String> {
+pub fn split_list(text: &str) -> Vec<String> {
     if text.is_empty() {
         return Vec::new();
     }
-    let text = text.strip_suffix(',').unwrap_or(&text);
+    let text = text.strip_suffix(',').unwrap_or(text);
     text.split(',').map(str::to_owned).collect()
 }
 
@@ -731,8 +731,8 @@ mod tests {
             panic!("not a setup reply");
         };
         assert_eq!(reply.types.len(), 2);
-        assert_eq!(split_list(String::new()), Vec::<String>::new());
-        assert_eq!(split_list("a,,b".into()), vec!["a", "", "b"]);
+        assert_eq!(split_list(""), Vec::<String>::new());
+        assert_eq!(split_list("a,,b"), vec!["a", "", "b"]);
     }
 
     #[test]

@@ -1,1 +1,13 @@
-//! Integration tests of hvs-hardware (client against the emulator).
+//! Integration tests of hvs-hardware: the RTDE client and the UR driver against the emulator
+//! (and against fake servers) on loopback.
+//!
+//! Tests that measure times take [`common::serial`] so they do not run beside each other on
+//! a loaded machine; each prints what it measured (`cargo test -- --nocapture`).
+
+#![allow(clippy::unwrap_used)]
+
+mod arm;
+mod common;
+mod faults;
+mod handshake;
+mod watchdog;

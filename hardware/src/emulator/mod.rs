@@ -1,0 +1,17 @@
+//! A UR controller emulator: RTDE protocol 2 (version negotiation, a CB3 3.15 or e-Series 5.11
+//! version and rate, output and input recipes with the real controller's types, `NOT_FOUND`
+//! and `IN_USE`, start, pause, data at the rate, text messages), the secondary interface
+//! receiving programs, the hvs control program interpreted register by register, and the
+//! RTDE watchdog. The arm behind it is an [`EmulatedArm`]: the built-in [`KinematicArm`], or a
+//! physics simulator.
+
+pub use arm::{ArmReading, EmulatedArm, KinematicArm};
+pub use controller::{EmulatorEvent, SAFETY_STOP_DECELERATION};
+pub use secondary_server::ScriptSplitter;
+pub use server::{EmulatorConfig, UrEmulator};
+
+mod arm;
+mod controller;
+mod rtde_session;
+mod secondary_server;
+mod server;
