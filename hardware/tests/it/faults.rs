@@ -274,3 +274,40 @@ fn protective_and_emergency_stops_are_reported_and_commands_refused() {
         }
     );
 }
+
+#[test]
+fn a_lost_connection_is_reported_and_the_watchdog_stops_the_arm() {
+    let _serial = serial();
+    let emulator = emulator();
+    let mut arm = UrArm::connect(arm_config(&emulator)).unwrap();
+    let moving = poll(Duration::from_secs(3), || {
+        arm.command_speeds(&[0.3, 0.0, 0.0, 0.0, 0.0, 0.0]).unwrap();
+        std::thread::sleep(Duration::from_millis(20));
+        (emulator.arm_reading().qd[0] > 0.29).then_some(())
+    });
+    assert!(moving.is_some());
+    let start = Instant::now();
+    emulator.drop_connections();
+    let lost = poll(Duration::from_secs(1), || match arm.check() {
+        Err(e) if e.is_connection_lost() => Some(e),
+        _ => None,
+    })
+    .unwrap();
+    let reported = start.elapsed();
+    emulator
+        .wait_for_arm(Duration::from_secs(2), |r| r.qd == [0.0; 6])
+        .unwrap();
+    let stopped = start.elapsed();
+    println!(
+        "connection lost: reported in {:.1} ms ({lost}); arm at rest {:.0} ms after the drop \
+         (watchdog 100 ms + stop from 0.3 rad/s at 3 rad/s², 100 ms)",
+        reported.as_secs_f64() * 1e3,
+        stopped.as_secs_f64() * 1e3
+    );
+    assert!(reported < Duration::from_millis(100), "{reported:?}");
+    assert!(stopped < Duration::from_millis(400), "{stopped:?}");
+    assert!(matches!(
+        arm.command_speeds(&[0.3, 0.0, 0.0, 0.0, 0.0, 0.0]),
+        Err(e) if e.is_connection_lost()
+    ));
+}
