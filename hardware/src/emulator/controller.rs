@@ -389,7 +389,10 @@ impl Controller {
         if w.min_frequency_hz.is_nan() || w.min_frequency_hz <= 0.0 || w.action == "ignore" {
             return;
         }
-        let period = Duration::from_secs_f64(1.0 / w.min_frequency_hz);
+        // A frequency from the network: a period too long for a Duration never fires.
+        let Ok(period) = Duration::try_from_secs_f64(1.0 / w.min_frequency_hz) else {
+            return;
+        };
         let last_update = self.last_update.get(&w.variable).copied();
         let since = last_update.map_or(*armed_at, |t| t.max(*armed_at));
         if now.saturating_duration_since(since) <= period {

@@ -128,6 +128,27 @@ mod tests {
     }
 
     #[test]
+    fn odd_watchdogs_in_a_received_program_do_not_panic_the_controller() {
+        for hz in ["1e-300", "inf", "-5", "NaN", "0"] {
+            let emulator = crate::emulator::UrEmulator::start(
+                &crate::emulator::EmulatorConfig::cb3().on_free_ports(),
+            )
+            .unwrap();
+            let program = crate::ur::control_program(10.0).unwrap().replace(
+                "\"input_int_register_42\", 10.000,",
+                &format!("\"input_int_register_42\", {hz},"),
+            );
+            assert!(program.contains(hz));
+            emulator.load_program(&program);
+            std::thread::sleep(Duration::from_millis(30));
+            // The cycle thread still runs: the clock advances.
+            let t = emulator.arm_reading().time_secs;
+            std::thread::sleep(Duration::from_millis(30));
+            assert!(emulator.arm_reading().time_secs > t, "watchdog {hz}");
+        }
+    }
+
+    #[test]
     fn an_unfinished_program_waits() {
         let mut s = ScriptSplitter::default();
         assert!(
