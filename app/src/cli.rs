@@ -45,6 +45,12 @@ pub enum Command {
     /// Hand-eye calibration: collect poses, then solve for the camera's mount on the gripper.
     #[command(subcommand)]
     Calibrate(CalibrateCommand),
+    /// Emulators of the robot's devices, on loopback, for tests without the robot.
+    #[command(subcommand)]
+    Emulate(EmulateCommand),
+    /// Run the servo-and-grasp task on the robot: the UR arm over RTDE, the base, the camera.
+    #[command(after_help = EXIT_STATUS_ROBOT)]
+    Robot(RobotArgs),
 }
 
 const EXIT_STATUS_RUN: &str = "Exit status: 0 the grasp pose was reached and the bottle is held; \
@@ -90,6 +96,71 @@ pub struct BatchArgs {
     #[arg(long)]
     pub frames_on_failure: bool,
     /// Start over: remove this batch's records and reports in DIR instead of resuming.
+    #[arg(long)]
+    pub force: bool,
+}
+
+const EXIT_STATUS_ROBOT: &str = "Exit status: 0 the grasp pose was reached and the bottle is \
+held; 1 the run ended otherwise (a safety stop, an interruption, a failed episode: the reason is \
+printed and in summary.json); 2 bad input or a set-up error (nothing moved).";
+
+/// `hvs emulate`.
+#[derive(Debug, Subcommand)]
+pub enum EmulateCommand {
+    /// A UR controller: RTDE (protocol 2) and the secondary interface, with its watchdog.
+    Ur(EmulateUrArgs),
+}
+
+/// `hvs emulate ur`.
+#[derive(Debug, Args)]
+pub struct EmulateUrArgs {
+    /// The arm is the simulator's UR5, from this scenario's start (default: the embedded
+    /// paper scenario); without --sim, a kinematic arm.
+    #[arg(long, value_name = "SCENARIO.toml", num_args = 0..=1)]
+    pub sim: Option<Option<PathBuf>>,
+    /// RTDE port (0: a free one).
+    #[arg(long, default_value_t = 30004)]
+    pub rtde_port: u16,
+    /// Secondary interface port (0: a free one).
+    #[arg(long, default_value_t = 30002)]
+    pub secondary_port: u16,
+    /// The controller series: cb3 (125 Hz) or e-series (500 Hz).
+    #[arg(long, default_value = "e-series")]
+    pub series: String,
+    /// The address to listen on.
+    #[arg(long, default_value = "127.0.0.1")]
+    pub bind: std::net::IpAddr,
+    /// Stop after this many seconds (default: run until killed).
+    #[arg(long)]
+    pub seconds: Option<f64>,
+}
+
+/// `hvs robot`.
+#[derive(Debug, Args)]
+pub struct RobotArgs {
+    /// The robot's configuration (documented in assets/robot.example.toml).
+    #[arg(long, value_name = "robot.toml")]
+    pub config: PathBuf,
+    /// Read the state and the frames and run the loop, but send no motion command (the
+    /// commands it would send are logged).
+    #[arg(long)]
+    pub dry_run: bool,
+    /// The servo law [default: the config's].
+    #[arg(long, value_enum)]
+    pub method: Option<LawName>,
+    /// Output directory for run.csv, summary.json and the figures [default: out/robot].
+    #[arg(long, value_name = "DIR")]
+    pub out: Option<PathBuf>,
+    /// Also save the camera frames as DIR/frame_NNNNNN.png.
+    #[arg(long, value_name = "DIR")]
+    pub frames: Option<PathBuf>,
+    /// Every speed limit (arm joints, base) times this, 0 to 1 [default: the config's, 0.25].
+    #[arg(long, value_name = "S")]
+    pub max_speed_scale: Option<f64>,
+    /// Stop after this many seconds (default: when the task ends or the scenario's time-out).
+    #[arg(long, value_name = "SECONDS")]
+    pub duration: Option<f64>,
+    /// Overwrite existing output files.
     #[arg(long)]
     pub force: bool,
 }

@@ -10,9 +10,11 @@ pub mod calibrate;
 pub mod cli;
 pub mod compare;
 pub mod detect;
+pub mod emulate;
 pub mod frames;
 pub mod inspect;
 pub mod plots;
+pub mod robot;
 pub mod run;
 pub mod servo_camera;
 pub mod snapshot;
@@ -53,6 +55,8 @@ pub fn run(cli: &cli::Cli, out: &mut dyn Write) -> anyhow::Result<Outcome> {
         cli::Command::Compare(args) => compare::run(args, out),
         cli::Command::Batch(args) => batch::run(args, out),
         cli::Command::Merge(args) => batch::merge::run(args, out),
+        cli::Command::Emulate(cli::EmulateCommand::Ur(args)) => done(emulate::run(args, out)),
+        cli::Command::Robot(args) => robot::run(args, out),
         cli::Command::Calibrate(cli::CalibrateCommand::Collect(args)) => {
             let scenario = snapshot::load_scenario(args.sim.as_ref().and_then(|s| s.as_deref()))?;
             done(calibrate::collect_sim(

@@ -313,13 +313,25 @@ pub fn write_outputs(
     r: &EpisodeResult,
     options: EpisodeOptions,
 ) -> anyhow::Result<()> {
+    write_outputs_with(dir, scenario, r, options, serde_json::Map::new())
+}
+
+/// As [`write_outputs`], with `extra` keys added to `summary.json`.
+pub fn write_outputs_with(
+    dir: &Path,
+    scenario: &Scenario,
+    r: &EpisodeResult,
+    options: EpisodeOptions,
+    extra: serde_json::Map<String, Value>,
+) -> anyhow::Result<()> {
     write_file(&dir.join("run.csv"), &csv(r))?;
+    let mut summary = summary(scenario, r, options);
+    if let Value::Object(map) = &mut summary {
+        map.extend(extra);
+    }
     write_file(
         &dir.join("summary.json"),
-        &format!(
-            "{}\n",
-            serde_json::to_string_pretty(&summary(scenario, r, options))?
-        ),
+        &format!("{}\n", serde_json::to_string_pretty(&summary)?),
     )?;
     plots::paths(&dir.join("fig4_paths.png"), scenario, &[r])?;
     plots::velocities(&dir.join("fig5_velocities.png"), r)?;

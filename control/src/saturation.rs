@@ -42,6 +42,19 @@ impl VelocityLimits {
         Self::new(joints, omega, v)
     }
 
+    /// Every limit times `scale` (in (0, 1]: a first run on a real robot goes slower).
+    pub fn scaled(&self, scale: f64) -> Result<Self> {
+        if !(scale.is_finite() && scale > 0.0 && scale <= 1.0) {
+            return Err(Error::InvalidParameter {
+                name: "velocity limit scale",
+                reason: format!("must be in (0, 1], got {scale}"),
+            });
+        }
+        Ok(Self {
+            limits: self.limits * scale,
+        })
+    }
+
     /// The limits as a command vector.
     pub fn as_command(&self) -> &Command {
         &self.limits
@@ -74,6 +87,17 @@ pub fn saturate(command: &Command, limits: &VelocityLimits) -> Result<(Command, 
 mod tests {
     use super::*;
     use proptest::prelude::*;
+
+    #[test]
+    fn scaled_limits_are_each_limit_times_the_scale() {
+        let limits = VelocityLimits::new([1.0, 2.0, 3.0, 3.0, 3.0, 3.0], 0.6, 0.5).expect("valid");
+        let quarter = limits.scaled(0.25).expect("in range");
+        let expected = [0.25, 0.5, 0.75, 0.75, 0.75, 0.75, 0.15, 0.125];
+        assert_eq!(quarter.as_command().as_slice(), &expected);
+        for bad in [0.0, -0.5, 1.5, f64::NAN] {
+            assert!(limits.scaled(bad).is_err(), "{bad}");
+        }
+    }
 
     proptest! {
         #[test]

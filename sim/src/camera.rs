@@ -29,6 +29,12 @@ pub struct SimCamera {
     latency_secs: f64,
     /// The newest delivered frame, until the loop takes it.
     pending: Option<Frame>,
+    /// The exposure time of the newest delivered frame.
+    delivered_stamp: Option<f64>,
+    /// The index of the next frame due (frame k at k / rate_hz).
+    next_frame: u64,
+    /// Decides which frames are lost on the way (`[camera] drop_probability`).
+    drops: crate::noise::Noise,
     sequence: u64,
     brightness: f64,
     contrast: f64,
@@ -84,6 +90,9 @@ impl SimCamera {
             in_flight: std::collections::VecDeque::new(),
             latency_secs: f64::from(scenario.camera.latency_periods) * scenario.servo.period,
             pending: None,
+            delivered_stamp: None,
+            next_frame: 0,
+            drops: crate::noise::Noise::new(scenario.noise.seed ^ 0x0d50_f2a3_e7c1_9b64),
             sequence: 0,
             brightness: scenario.camera.brightness,
             contrast: scenario.camera.contrast,
@@ -182,7 +191,34 @@ impl SimCamera {
             .is_some_and(|(at, _)| *at <= now + 1e-9)
         {
             self.pending = self.in_flight.pop_front().map(|(_, f)| f);
+            self.delivered_stamp = self.pending.as_ref().map(|f| f.stamp_secs);
         }
+    }
+
+    /// The exposure time (s) of the newest frame delivered so far, taken by the loop or not.
+    pub fn newest_delivered_stamp(&self) -> Option<f64> {
+        self.delivered_stamp
+    }
+
+    /// Exposes the frames due by the world's time now (frame k at k / `[camera] rate_hz`, to the
+    /// nearest physics step), unless dropped (`drop_probability`) or after the camera failed
+    /// (`fails_at_s`); returns how many were exposed.
+    pub fn expose_due_frames(&mut self, world: &SimWorld) -> Result<usize, RenderError> {
+        let camera = &world.scenario().camera;
+        let (rate, drop_p, fails_at) = (camera.rate_hz, camera.drop_probability, camera.fails_at_s);
+        let t = world.time_secs();
+        let half_step = 0.5 * world.step_secs();
+        let mut exposed = 0;
+        while self.next_frame as f64 / rate <= t + half_step {
+            self.next_frame += 1;
+            let dropped = drop_p > 0.0 && self.drops.uniform() < drop_p;
+            if dropped || fails_at.is_some_and(|f| t >= f) {
+                continue;
+            }
+            self.capture(world)?;
+            exposed += 1;
+        }
+        Ok(exposed)
     }
 
     /// The colour image of the last capture, when [`SimCamera::keep_colour`] is on (for saving

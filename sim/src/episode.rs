@@ -5,7 +5,7 @@
 use std::time::Instant;
 
 use hvs_control::gain::Gain;
-use hvs_control::grasp::{GraspSettings, GraspTask, Phase};
+use hvs_control::grasp::{GraspSettings, GraspTask, Phase, TaskStep};
 use hvs_control::ibvs::Ibvs;
 use hvs_control::kinematics::{BasePose, Command};
 use hvs_control::law::{LawOutput, ServoLaw};
@@ -18,7 +18,6 @@ use serde::Serialize;
 
 use crate::camera::SimCamera;
 use crate::error::Result;
-use crate::noise::Noise;
 use crate::scenario::{Scenario, pose_error};
 use crate::world::SimWorld;
 
@@ -245,17 +244,7 @@ pub struct Episode {
     options: EpisodeOptions,
     /// Physics steps per control period.
     steps_per_period: u64,
-    /// The index of the next frame the camera exposes (frame k at k / rate_hz).
-    next_frame: u64,
-    /// Decides which frames are lost on the way (`[camera] drop_probability`).
-    drops: Noise,
-    timing: StageTimes,
-    samples: Vec<Sample>,
-    pre_grasp_secs: Option<f64>,
-    failure: Option<String>,
-    joint_limit_exceeded: bool,
-    nonfinite_periods: usize,
-    started: Instant,
+    log: EpisodeLog,
 }
 
 impl std::fmt::Debug for Episode {
@@ -283,53 +272,14 @@ impl Episode {
     ) -> Result<Self> {
         let world = SimWorld::new(scenario)?;
         let camera = SimCamera::with_renderer(&world, renderer)?;
-        // The controller's model: the camera mount as it believes it (`[controller]`).
-        let model = {
-            let m = world.model();
-            let mount = m.flange_from_camera() * pose_error(&scenario.controller.hand_eye_error);
-            m.clone().with_flange_from_camera(mount)
-        };
-        let marker = MarkerModel::default();
-        let k = scenario.controller_intrinsics();
-        let target = ServoTarget::from_configuration(
-            &model,
-            &marker,
-            &scenario.world_from_marker(),
-            &scenario.goal_base(),
-            &scenario.goal_joints(),
-            &k,
-        );
-        let s = &scenario.servo;
-        let limits = VelocityLimits::from_arm(model.arm(), s.max_base_turn_rate, s.max_base_speed)?;
-        let mut config = ServoConfig::paper(limits);
-        config.law = options.method.law(scenario);
-        config.period_secs = s.period;
-        config.coast_secs = s.coast;
-        config.max_frame_age_secs = 2.0 * s.period;
-        if !options.kalman {
-            config.kalman = None;
-        }
-        let servo = ServoLoop::new(config, model, marker, target);
-        let grasp = GraspSettings {
-            standoff_m: s.standoff,
-            ..GraspSettings::default()
-        };
-        let task = GraspTask::new(servo, grasp, &k);
+        let task = grasp_task(scenario, &world, options, &TaskSettings::default())?;
         Ok(Self {
             world,
             camera,
             task,
             options,
-            steps_per_period: (s.period * scenario.physics.rate_hz).round() as u64,
-            next_frame: 0,
-            drops: Noise::new(scenario.noise.seed ^ 0x0d50_f2a3_e7c1_9b64),
-            timing: StageTimes::default(),
-            samples: Vec::new(),
-            pre_grasp_secs: None,
-            failure: None,
-            joint_limit_exceeded: false,
-            nonfinite_periods: 0,
-            started: Instant::now(),
+            steps_per_period: (scenario.servo.period * scenario.physics.rate_hz).round() as u64,
+            log: EpisodeLog::new(),
         })
     }
 
@@ -355,36 +305,22 @@ impl Episode {
 
     /// The samples so far.
     pub fn samples(&self) -> &[Sample] {
-        &self.samples
+        &self.log.samples
     }
 
     /// Whether the episode is over (grasp finished, failed, or timed out).
     pub fn is_finished(&self) -> bool {
         matches!(self.task.phase(), Phase::Done(_))
-            || self.failure.is_some()
+            || self.log.failure.is_some()
             || self.world.time_secs() >= self.world.scenario().servo.timeout
     }
 
-    /// Exposes the frames due by now (frame k at k / rate_hz, to the nearest physics step), unless
-    /// dropped or after the camera failed; returns how many were delivered.
+    /// Exposes the frames due by now (see [`SimCamera::expose_due_frames`]), timing them.
     fn expose_due_frames(&mut self) -> Result<usize> {
-        let camera = &self.world.scenario().camera;
-        let (rate, drop_p, fails_at) = (camera.rate_hz, camera.drop_probability, camera.fails_at_s);
-        let t = self.world.time_secs();
-        let half_step = 0.5 * self.world.step_secs();
-        let mut delivered = 0;
-        while self.next_frame as f64 / rate <= t + half_step {
-            self.next_frame += 1;
-            let dropped = drop_p > 0.0 && self.drops.uniform() < drop_p;
-            if dropped || fails_at.is_some_and(|f| t >= f) {
-                continue;
-            }
-            let clock = Instant::now();
-            self.camera.capture(&self.world)?;
-            self.timing.render += clock.elapsed().as_secs_f64();
-            delivered += 1;
-        }
-        Ok(delivered)
+        let clock = Instant::now();
+        let exposed = self.camera.expose_due_frames(&self.world)?;
+        self.log.timing.render += clock.elapsed().as_secs_f64();
+        Ok(exposed)
     }
 
     /// Runs one control period: the frames due now, the task, then the physics until the next
@@ -404,83 +340,25 @@ impl Episode {
         let step = match self.task.step(&mut self.world, &mut self.camera) {
             Ok(step) => step,
             Err(hvs_control::Error::MarkerLost { reason, secs }) => {
-                self.failure = Some(format!(
-                    "marker not seen for {secs:.1} s (last reason: {reason})"
-                ));
+                self.log.failure = Some(marker_lost_message(&reason, secs));
                 return Ok(rendered);
             }
             Err(e) => return Err(e.into()),
         };
-        let mut control = clock.elapsed().as_secs_f64();
-        if let Some(report) = &step.servo {
-            if report.status == StepStatus::NonFinite {
-                self.nonfinite_periods += 1;
-            }
-            self.timing.detect += report.timing.detect_secs;
-            self.timing.pose += report.timing.pose_secs;
-            control -= report.timing.detect_secs + report.timing.pose_secs;
-            if step.phase == Phase::PreGrasp && self.task.phase() == Phase::Approach {
-                self.pre_grasp_secs = Some(t);
-            }
-        }
-        self.timing.control += control;
-        self.samples.push(self.sample(t, &step, desired));
+        self.log
+            .record(&self.world, &self.task, t, &step, desired, clock.elapsed());
 
         for i in 0..self.steps_per_period {
             let clock = Instant::now();
             self.world.step();
-            self.timing.physics += clock.elapsed().as_secs_f64();
+            self.log.timing.physics += clock.elapsed().as_secs_f64();
             // Frames due at the next period's start are exposed then.
             if i + 1 < self.steps_per_period {
                 self.expose_due_frames()?;
             }
         }
-        let q = self.world.true_joint_positions();
-        self.joint_limit_exceeded |= self
-            .world
-            .model()
-            .arm()
-            .joints()
-            .iter()
-            .zip(q.iter())
-            .any(|(j, &qi)| qi < j.limits.lower || qi > j.limits.upper);
+        self.log.check_joint_limits(&self.world);
         Ok(rendered)
-    }
-
-    fn sample(
-        &self,
-        t: f64,
-        step: &hvs_control::grasp::TaskStep,
-        desired: [Vector2<f64>; 4],
-    ) -> Sample {
-        let gripper = self
-            .world
-            .true_world_from_gripper()
-            .unwrap_or_else(Isometry3::identity);
-        let goal = &self.task.grasp_target().world_from_goal;
-        let report = step.servo.as_ref();
-        let law = report.and_then(|r| r.law.as_ref());
-        let nan = f64::NAN;
-        Sample {
-            t,
-            phase: step.phase,
-            base: self.world.true_base_pose(),
-            base_speed: self.world.true_base_velocity().0,
-            gripper,
-            estimated_gripper: report.and_then(|r| r.estimated_gripper),
-            raw_gripper: report.and_then(|r| r.raw_gripper),
-            command: step.command,
-            points: report.and_then(|r| r.points),
-            desired,
-            pos_error: law.map_or(nan, LawOutput::position_error),
-            rot_error: law.map_or(nan, LawOutput::rotation_error),
-            pixel_error: law.map_or(nan, LawOutput::pixel_rms),
-            lyapunov: law.map_or(nan, LawOutput::lyapunov),
-            true_distance: (gripper.translation.vector - goal.translation.vector).norm(),
-            marker_visible: report.is_some_and(|r| r.points.is_some()),
-            coasting: report.is_some_and(|r| matches!(r.status, StepStatus::Coasting { .. })),
-            frame_age: report.and_then(|r| r.frame_age_secs),
-        }
     }
 
     /// Runs to the end, calling `observe` after every period (progress, frame saving).
@@ -503,34 +381,195 @@ impl Episode {
         self.finish_parts().0
     }
 
-    fn finish_parts(mut self) -> (EpisodeResult, SimCamera) {
-        let outcome = match self.task.phase() {
+    fn finish_parts(self) -> (EpisodeResult, SimCamera) {
+        let result = self
+            .log
+            .finish(&self.world, &self.task, self.options.method);
+        (result, self.camera)
+    }
+}
+
+/// The message of an episode that ended because the marker stayed unseen (what
+/// [`EpisodeOutcome::MarkerLost`] recognises).
+pub fn marker_lost_message(reason: &str, secs: f64) -> String {
+    format!("marker not seen for {secs:.1} s (last reason: {reason})")
+}
+
+/// What a task run by something other than [`Episode`] changes (the real robot's loop).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct TaskSettings {
+    /// Every velocity limit times this, in (0, 1] (default: 1, the scenario's).
+    pub speed_scale: f64,
+    /// A calibrated camera mount replacing the URDF's (and `[controller] hand_eye_error`).
+    pub flange_from_camera: Option<Isometry3<f64>>,
+}
+
+impl Default for TaskSettings {
+    fn default() -> Self {
+        Self {
+            speed_scale: 1.0,
+            flange_from_camera: None,
+        }
+    }
+}
+
+/// The servo-and-grasp task of `scenario` for the robot of `world`: the controller's model (the
+/// camera mount as it believes it: `[controller] hand_eye_error` on the URDF's, or the
+/// settings' calibrated one), the target from the goal configuration, the law of `options`,
+/// the velocity limits times the settings' scale.
+pub fn grasp_task(
+    scenario: &Scenario,
+    world: &SimWorld,
+    options: EpisodeOptions,
+    settings: &TaskSettings,
+) -> Result<GraspTask> {
+    let model = {
+        let m = world.model();
+        let mount = settings.flange_from_camera.unwrap_or_else(|| {
+            m.flange_from_camera() * pose_error(&scenario.controller.hand_eye_error)
+        });
+        m.clone().with_flange_from_camera(mount)
+    };
+    let marker = MarkerModel::default();
+    let k = scenario.controller_intrinsics();
+    let target = ServoTarget::from_configuration(
+        &model,
+        &marker,
+        &scenario.world_from_marker(),
+        &scenario.goal_base(),
+        &scenario.goal_joints(),
+        &k,
+    );
+    let s = &scenario.servo;
+    let limits = VelocityLimits::from_arm(model.arm(), s.max_base_turn_rate, s.max_base_speed)?
+        .scaled(settings.speed_scale)?;
+    let mut config = ServoConfig::paper(limits);
+    config.law = options.method.law(scenario);
+    config.period_secs = s.period;
+    config.coast_secs = s.coast;
+    config.max_frame_age_secs = 2.0 * s.period;
+    if !options.kalman {
+        config.kalman = None;
+    }
+    let servo = ServoLoop::new(config, model, marker, target);
+    let grasp = GraspSettings {
+        standoff_m: s.standoff,
+        ..GraspSettings::default()
+    };
+    Ok(GraspTask::new(servo, grasp, &k))
+}
+
+/// What an episode logs as it runs, whoever drives the robot (the simulator's [`Episode`], or
+/// the real-robot loop with simulated parts): the samples with the world's ground truth beside
+/// the loop's estimates, the wall time by stage and the faults met. [`EpisodeLog::finish`]
+/// sums it up.
+#[derive(Debug, Clone)]
+pub struct EpisodeLog {
+    /// Every control period so far.
+    pub samples: Vec<Sample>,
+    /// Wall-clock time by stage.
+    pub timing: StageTimes,
+    /// When the pre-grasp pose was reached (s).
+    pub pre_grasp_secs: Option<f64>,
+    /// Why the episode ended early, if it did.
+    pub failure: Option<String>,
+    /// An arm joint was outside its URDF position range in some period.
+    pub joint_limit_exceeded: bool,
+    /// Periods in which the loop met a non-finite number.
+    pub nonfinite_periods: usize,
+    started: Instant,
+}
+
+impl Default for EpisodeLog {
+    fn default() -> Self {
+        Self::new()
+    }
+}
+
+impl EpisodeLog {
+    /// An empty log; its wall clock starts now.
+    pub fn new() -> Self {
+        Self {
+            samples: Vec::new(),
+            timing: StageTimes::default(),
+            pre_grasp_secs: None,
+            failure: None,
+            joint_limit_exceeded: false,
+            nonfinite_periods: 0,
+            started: Instant::now(),
+        }
+    }
+
+    /// Logs one task step taken at time `t` (s) towards `desired` (the target's points when the
+    /// period began), which took `elapsed` of wall time (detection and pose included).
+    pub fn record(
+        &mut self,
+        world: &SimWorld,
+        task: &GraspTask,
+        t: f64,
+        step: &TaskStep,
+        desired: [Vector2<f64>; 4],
+        elapsed: std::time::Duration,
+    ) {
+        let mut control = elapsed.as_secs_f64();
+        if let Some(report) = &step.servo {
+            if report.status == StepStatus::NonFinite {
+                self.nonfinite_periods += 1;
+            }
+            self.timing.detect += report.timing.detect_secs;
+            self.timing.pose += report.timing.pose_secs;
+            control -= report.timing.detect_secs + report.timing.pose_secs;
+            if step.phase == Phase::PreGrasp && task.phase() == Phase::Approach {
+                self.pre_grasp_secs = Some(t);
+            }
+        }
+        self.timing.control += control;
+        self.samples.push(sample(world, task, t, step, desired));
+    }
+
+    /// Notes whether an arm joint of `world` is outside its URDF position range.
+    pub fn check_joint_limits(&mut self, world: &SimWorld) {
+        let q = world.true_joint_positions();
+        self.joint_limit_exceeded |= world
+            .model()
+            .arm()
+            .joints()
+            .iter()
+            .zip(q.iter())
+            .any(|(j, &qi)| qi < j.limits.lower || qi > j.limits.upper);
+    }
+
+    /// Sums the episode up from the world's final state: converged, grasped (ground truth:
+    /// lifted clear of the table and in the fingers), held (what the gripper reports), the
+    /// bottle's state. Without a failure and a finished task, the failure is a time-out.
+    pub fn finish(mut self, world: &SimWorld, task: &GraspTask, method: Method) -> EpisodeResult {
+        let outcome = match task.phase() {
             Phase::Done(outcome) => Some(outcome),
             _ => None,
         };
         if self.failure.is_none() && outcome.is_none() {
             self.failure = Some(format!(
                 "timed out after {:.1} s in phase {}",
-                self.world.time_secs(),
-                self.task.phase().name()
+                world.time_secs(),
+                task.phase().name()
             ));
         }
-        let grasp_pose_secs = self.task.grasp_pose_reached_secs();
+        let grasp_pose_secs = task.grasp_pose_reached_secs();
         let iterations = grasp_pose_secs.map_or(self.samples.len(), |t| {
             self.samples.iter().take_while(|s| s.t < t - 1e-9).count() + 1
         });
-        let tcp = self.world.true_world_from_gripper();
-        let bottle = self.world.bottle_pose().translation.vector;
+        let tcp = world.true_world_from_gripper();
+        let bottle = world.bottle_pose().translation.vector;
         let grasped = outcome.is_some()
-            && self.world.bottle_clearance() > 0.02
+            && world.bottle_clearance() > 0.02
             && tcp.is_some_and(|g| (g.translation.vector - bottle).norm() < 0.03);
-        let up = self.world.bottle_pose().rotation * Vector3::y();
-        let result = EpisodeResult {
+        let up = world.bottle_pose().rotation * Vector3::y();
+        EpisodeResult {
             bottle_tilt_rad: up.z.clamp(-1.0, 1.0).acos(),
-            bottle_fell: self.world.bottle_clearance() < -0.02,
+            bottle_fell: world.bottle_clearance() < -0.02,
             joint_limit_exceeded: self.joint_limit_exceeded,
             nonfinite_periods: self.nonfinite_periods,
-            method: self.options.method,
+            method,
             samples: self.samples,
             converged: grasp_pose_secs.is_some(),
             grasped,
@@ -541,8 +580,44 @@ impl Episode {
             failure: self.failure,
             timing: self.timing,
             wall_secs: self.started.elapsed().as_secs_f64(),
-        };
-        (result, self.camera)
+        }
+    }
+}
+
+/// One period's sample: the world's ground truth beside the step's report.
+fn sample(
+    world: &SimWorld,
+    task: &GraspTask,
+    t: f64,
+    step: &TaskStep,
+    desired: [Vector2<f64>; 4],
+) -> Sample {
+    let gripper = world
+        .true_world_from_gripper()
+        .unwrap_or_else(Isometry3::identity);
+    let goal = &task.grasp_target().world_from_goal;
+    let report = step.servo.as_ref();
+    let law = report.and_then(|r| r.law.as_ref());
+    let nan = f64::NAN;
+    Sample {
+        t,
+        phase: step.phase,
+        base: world.true_base_pose(),
+        base_speed: world.true_base_velocity().0,
+        gripper,
+        estimated_gripper: report.and_then(|r| r.estimated_gripper),
+        raw_gripper: report.and_then(|r| r.raw_gripper),
+        command: step.command,
+        points: report.and_then(|r| r.points),
+        desired,
+        pos_error: law.map_or(nan, LawOutput::position_error),
+        rot_error: law.map_or(nan, LawOutput::rotation_error),
+        pixel_error: law.map_or(nan, LawOutput::pixel_rms),
+        lyapunov: law.map_or(nan, LawOutput::lyapunov),
+        true_distance: (gripper.translation.vector - goal.translation.vector).norm(),
+        marker_visible: report.is_some_and(|r| r.points.is_some()),
+        coasting: report.is_some_and(|r| matches!(r.status, StepStatus::Coasting { .. })),
+        frame_age: report.and_then(|r| r.frame_age_secs),
     }
 }
 

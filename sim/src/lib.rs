@@ -11,8 +11,8 @@
 
 pub use camera::SimCamera;
 pub use episode::{
-    Episode, EpisodeOptions, EpisodeOutcome, EpisodeResult, FilterStats, Method, Sample,
-    StageTimes, Table1,
+    Episode, EpisodeLog, EpisodeOptions, EpisodeOutcome, EpisodeResult, FilterStats, Method,
+    Sample, StageTimes, Table1, TaskSettings, grasp_task, marker_lost_message,
 };
 pub use error::{Error, Result};
 pub use scenario::{Scenario, WheelJoints};

@@ -73,6 +73,10 @@ pub struct UrArmConfig {
     pub upload_program: bool,
     /// Longest wait for the program to run after the upload (default: 2 s).
     pub program_start_timeout: Duration,
+    /// Read the state only (a dry run): no program upload, no wait for a running program, and
+    /// [`UrArm::command_speeds`] refuses (default: false). The input registers still carry
+    /// the stop command.
+    pub read_only: bool,
 }
 
 impl UrArmConfig {
@@ -94,6 +98,7 @@ impl UrArmConfig {
             stop_deceleration: 3.0,
             upload_program: true,
             program_start_timeout: Duration::from_secs(2),
+            read_only: false,
         }
     }
 
@@ -269,6 +274,41 @@ impl Inner {
     }
 }
 
+/// Stops a [`UrArm`] without borrowing it (see [`UrArm::stop_handle`]).
+#[derive(Debug, Clone)]
+pub struct StopHandle {
+    inner: std::sync::Weak<Inner>,
+}
+
+impl StopHandle {
+    /// Sends the stop (mode 0), as [`UrArm::stop`]. Returns whether it went out: not when the
+    /// arm was dropped, the connection is gone, or the command lock stayed held for 5 ms (the
+    /// thread holding it may be the one panicking; the keep-alive's command time-out and the
+    /// controller's watchdog then stop the arm).
+    pub fn stop(&self) -> bool {
+        let Some(inner) = self.inner.upgrade() else {
+            return false;
+        };
+        let deadline = Instant::now() + Duration::from_millis(5);
+        loop {
+            let guard = match inner.command.try_lock() {
+                Ok(g) => Some(g),
+                Err(std::sync::TryLockError::Poisoned(p)) => Some(p.into_inner()),
+                Err(std::sync::TryLockError::WouldBlock) => None,
+            };
+            if let Some(mut c) = guard {
+                c.mode = MODE_STOP;
+                c.speeds = [0.0; ARM_DOF];
+                return inner.send(&mut c).is_ok();
+            }
+            if Instant::now() >= deadline {
+                return false;
+            }
+            std::thread::yield_now();
+        }
+    }
+}
+
 /// A UR arm driven by joint speeds through RTDE and the hvs control program.
 ///
 /// Implements [`Arm`]: `joint_state` reads `actual_q`/`actual_qd` stamped with the
@@ -353,6 +393,9 @@ impl UrArm {
         arm.inner
             .stream
             .wait_for_sample(arm.config.stream_timeout)?;
+        if arm.config.read_only {
+            return Ok(arm);
+        }
         if arm.config.upload_program {
             arm.upload_program()?;
         }
@@ -399,6 +442,23 @@ impl UrArm {
         }
     }
 
+    /// Waits up to `timeout` for the first state in which the control program reports command
+    /// number `sequence` (or a later one) taken: the time from sending a command to that
+    /// state's `received_at` is the command's round trip through the controller.
+    pub fn wait_for_sequence(&self, sequence: i32, timeout: Duration) -> Result<ArmState> {
+        let deadline = Instant::now() + timeout;
+        let mut after = None;
+        loop {
+            let left = deadline.saturating_duration_since(Instant::now());
+            let sample = self.inner.stream.wait_for_sample_after(after, left)?;
+            let state = ArmState::from_sample(&sample)?;
+            if state.program_sequence >= sequence {
+                return Ok(state);
+            }
+            after = Some(sample.index);
+        }
+    }
+
     /// The newest state, without safety checks (only the stream's own faults).
     pub fn state(&self) -> Result<ArmState> {
         ArmState::from_sample(self.inner.stream.latest()?.as_ref())
@@ -430,6 +490,13 @@ impl UrArm {
 
     /// Commands joint speeds (rad/s) after the safety checks; scaled to the limits.
     pub fn command_speeds(&mut self, qd: &[f64; ARM_DOF]) -> Result<CommandReport> {
+        if self.config.read_only {
+            return Err(self.remember(Error::InvalidConfig {
+                name: "read-only connection",
+                reason: "opened to read the state only (a dry run): it sends no motion command"
+                    .into(),
+            }));
+        }
         let report = match limit_speeds(qd, &self.config.joint_speed_limits) {
             Ok(report) => report,
             Err(e) => {
@@ -449,6 +516,14 @@ impl UrArm {
         drop(c);
         sent.map_err(|e| self.remember(e))?;
         Ok(report)
+    }
+
+    /// A handle that stops the arm from anywhere (another thread, a panic hook), for as long
+    /// as the arm is connected.
+    pub fn stop_handle(&self) -> StopHandle {
+        StopHandle {
+            inner: Arc::downgrade(&self.inner),
+        }
     }
 
     /// Sends mode 0: the program decelerates with `stopj(stop_deceleration)`.
@@ -480,6 +555,11 @@ impl UrArm {
     /// The text messages the controller sent since the last call.
     pub fn take_text_messages(&self) -> Vec<crate::rtde::TextMessage> {
         self.inner.stream.take_text_messages()
+    }
+
+    /// The controller's software version.
+    pub fn controller_version(&self) -> crate::rtde::ControllerVersion {
+        self.inner.stream.controller_version()
     }
 
     /// The configuration.

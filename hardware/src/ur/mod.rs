@@ -1,7 +1,7 @@
 //! The UR arm: its mode numbers, the control program and its upload, the state the driver
 //! reads, and the [`UrArm`] driver.
 
-pub use arm::{CommandReport, UrArm, UrArmConfig, limit_speeds};
+pub use arm::{CommandReport, StopHandle, UrArm, UrArmConfig, limit_speeds};
 pub use modes::{RobotMode, RuntimeState, SafetyMode};
 pub use program::{
     ACCELERATION_REGISTER, CONTROL_PROGRAM_TEMPLATE, DEFAULT_ACCELERATION, FIRST_SPEED_REGISTER,

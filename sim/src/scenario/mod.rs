@@ -262,7 +262,7 @@ pub struct BottleSetup {
 /// The line (1-based) of `key` inside `[table]` of a TOML text, for messages. A dotted key
 /// (`start.distance` in `[randomize]`) may also be written in a sub-table (`distance` in
 /// `[randomize.start]`).
-fn line_of(text: &str, table: &str, key: &str) -> Option<usize> {
+pub fn line_of(text: &str, table: &str, key: &str) -> Option<usize> {
     let mut splits = vec![(table.to_owned(), key.to_owned())];
     for (i, _) in key.match_indices('.') {
         splits.push((format!("{table}.{}", &key[..i]), key[i + 1..].to_owned()));

@@ -1,0 +1,349 @@
+//! `robot.toml`: what `hvs robot` drives and how carefully. The embedded example
+//! (`assets/robot.example.toml`) documents every key. Errors name the file, the line and the
+//! key.
+
+use std::path::{Path, PathBuf};
+
+use hvs_control::kinematics::ARM_DOF;
+use hvs_sim::Scenario;
+use nalgebra::{Isometry3, Translation3, UnitQuaternion, Vector3};
+use serde::Deserialize;
+
+use crate::cli::LawName;
+
+/// The whole file.
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct RobotConfig {
+    /// The arm.
+    pub arm: ArmSection,
+    /// The base.
+    #[serde(default)]
+    pub base: SourceSection,
+    /// The camera.
+    #[serde(default)]
+    pub camera: CameraSection,
+    /// The scene: the scenario of the simulated parts, the marker and the goal.
+    #[serde(default)]
+    pub scene: SceneSection,
+    /// The servo law.
+    #[serde(default)]
+    pub servo: ServoSection,
+    /// The safety settings.
+    #[serde(default)]
+    pub safety: SafetySection,
+}
+
+/// `[arm]`: a UR controller.
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ArmSection {
+    /// The controller's address (RTDE on `rtde_port`, the program uploaded on
+    /// `secondary_port`).
+    pub ur: String,
+    /// The arm's model: `"ur5"` (default), the embedded URDF's kinematics and limits.
+    #[serde(default = "default_model")]
+    pub model: String,
+    /// RTDE port (default: 30004).
+    #[serde(default = "default_rtde_port")]
+    pub rtde_port: u16,
+    /// Secondary interface port (default: 30002).
+    #[serde(default = "default_secondary_port")]
+    pub secondary_port: u16,
+    /// The controller-side watchdog: the arm stops when no command came for `1 / watchdog_hz`
+    /// seconds (default: 10).
+    #[serde(default = "default_watchdog_hz")]
+    pub watchdog_hz: f64,
+    /// Position limits `[[lower, upper]; 6]` the guard keeps the joints inside (rad; default:
+    /// the URDF's).
+    pub joint_limits: Option<[[f64; 2]; ARM_DOF]>,
+}
+
+fn default_model() -> String {
+    "ur5".into()
+}
+fn default_rtde_port() -> u16 {
+    30004
+}
+fn default_secondary_port() -> u16 {
+    30002
+}
+fn default_watchdog_hz() -> f64 {
+    10.0
+}
+
+/// Where a device's data come from.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize, Default)]
+#[serde(rename_all = "snake_case")]
+pub enum Source {
+    /// The simulator: the scene's scenario, the arm mirrored from the UR's measured joints.
+    #[default]
+    Sim,
+}
+
+/// `[base]`.
+#[derive(Debug, Clone, PartialEq, Deserialize, Default)]
+#[serde(deny_unknown_fields)]
+pub struct SourceSection {
+    /// `"sim"` (default; a ROS 2 base comes in a later version).
+    #[serde(default)]
+    pub source: Source,
+}
+
+/// `[camera]`.
+#[derive(Debug, Clone, PartialEq, Deserialize, Default)]
+#[serde(deny_unknown_fields)]
+pub struct CameraSection {
+    /// `"sim"` (default; real cameras come in a later version).
+    #[serde(default)]
+    pub source: Source,
+    /// The hand-eye transform, as `hvs calibrate hand-eye` writes it (default: the URDF's).
+    pub hand_eye: Option<HandEye>,
+}
+
+/// `[camera.hand_eye]`: `camera_from_gripper` (the paper's T_c2e).
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct HandEye {
+    /// Translation (m).
+    pub camera_from_gripper_translation: [f64; 3],
+    /// Rotation vector θu (rad).
+    pub camera_from_gripper_theta_u: [f64; 3],
+}
+
+impl HandEye {
+    /// The transform.
+    pub fn camera_from_gripper(&self) -> Isometry3<f64> {
+        let [x, y, z] = self.camera_from_gripper_translation;
+        let [a, b, c] = self.camera_from_gripper_theta_u;
+        Isometry3::from_parts(
+            Translation3::new(x, y, z),
+            UnitQuaternion::from_scaled_axis(Vector3::new(a, b, c)),
+        )
+    }
+}
+
+/// `[scene]`.
+#[derive(Debug, Clone, PartialEq, Deserialize, Default)]
+#[serde(deny_unknown_fields)]
+pub struct SceneSection {
+    /// A scenario file (relative to robot.toml): the simulated base's and camera's set-up, the
+    /// marker's pose, the grasp goal and the gains (default: the embedded paper scenario).
+    pub scenario: Option<PathBuf>,
+}
+
+/// `[servo]`.
+#[derive(Debug, Clone, PartialEq, Deserialize, Default)]
+#[serde(deny_unknown_fields)]
+pub struct ServoSection {
+    /// `"hvs"`, `"ibvs"` or `"pbvs"` (default: hvs); `--method` overrides it.
+    pub method: Option<String>,
+}
+
+/// `[safety]`.
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct SafetySection {
+    /// Every speed limit (arm joints, base) times this (default: 0.25; first runs slow);
+    /// `--max-speed-scale` overrides it.
+    pub max_speed_scale: f64,
+    /// A frame older than this many control periods stops the robot (default: 2).
+    pub stale_frame_periods: f64,
+    /// Arm or base state older than this stops the robot (s) (default: 0.05).
+    pub stale_state_s: f64,
+    /// The guard stops the arm before a joint comes this close to its limit (rad) (default:
+    /// 0.05), looking `lookahead_s` ahead at the commanded speed.
+    pub joint_limit_margin_rad: f64,
+    /// How far ahead the joint-limit guard looks (s) (default: 0.2, two periods).
+    pub lookahead_s: f64,
+}
+
+impl Default for SafetySection {
+    fn default() -> Self {
+        Self {
+            max_speed_scale: 0.25,
+            stale_frame_periods: 2.0,
+            stale_state_s: 0.05,
+            joint_limit_margin_rad: 0.05,
+            lookahead_s: 0.2,
+        }
+    }
+}
+
+/// A read configuration and what it resolved to.
+#[derive(Debug, Clone)]
+pub struct LoadedConfig {
+    /// The file's settings.
+    pub config: RobotConfig,
+    /// The scene (the scenario named, or the paper's).
+    pub scenario: Scenario,
+    /// The law.
+    pub method: hvs_sim::Method,
+}
+
+fn fail(
+    source: &str,
+    text: &str,
+    table: &str,
+    key: &str,
+    why: impl std::fmt::Display,
+) -> anyhow::Error {
+    let at = hvs_sim::scenario::line_of(text, table, key)
+        .map(|l| format!("line {l}, "))
+        .unwrap_or_default();
+    anyhow::anyhow!("robot config {source}: {at}key `{table}.{key}`: {why}")
+}
+
+/// Reads robot.toml's text (`path` for messages and relative paths).
+pub fn parse(text: &str, path: &Path, method: Option<LawName>) -> anyhow::Result<LoadedConfig> {
+    let source = path.display().to_string();
+    let config: RobotConfig = toml::from_str(text)
+        .map_err(|e| anyhow::anyhow!("robot config {source}: {}", e.to_string().trim_end()))?;
+    let s = &config.safety;
+    let f = |table, key, why: String| fail(&source, text, table, key, why);
+    if !(s.max_speed_scale.is_finite() && s.max_speed_scale > 0.0 && s.max_speed_scale <= 1.0) {
+        return Err(f(
+            "safety",
+            "max_speed_scale",
+            format!("must be in (0, 1], got {}", s.max_speed_scale),
+        ));
+    }
+    for (key, v) in [
+        ("stale_frame_periods", s.stale_frame_periods),
+        ("stale_state_s", s.stale_state_s),
+        ("joint_limit_margin_rad", s.joint_limit_margin_rad),
+        ("lookahead_s", s.lookahead_s),
+    ] {
+        if !(v.is_finite() && v > 0.0) {
+            return Err(f("safety", key, format!("must be > 0, got {v}")));
+        }
+    }
+    if !(config.arm.watchdog_hz.is_finite() && (1.0..=500.0).contains(&config.arm.watchdog_hz)) {
+        return Err(f(
+            "arm",
+            "watchdog_hz",
+            format!("must be 1 to 500 Hz, got {}", config.arm.watchdog_hz),
+        ));
+    }
+    if config.arm.model != "ur5" {
+        return Err(f(
+            "arm",
+            "model",
+            format!(
+                "`{}`: only \"ur5\" is supported (the embedded URDF's kinematics)",
+                config.arm.model
+            ),
+        ));
+    }
+    if config.arm.ur.trim().is_empty() {
+        return Err(f("arm", "ur", "must be the controller's address".into()));
+    }
+    if let Some(limits) = &config.arm.joint_limits
+        && limits
+            .iter()
+            .any(|[lo, hi]| !(lo.is_finite() && hi.is_finite() && lo < hi))
+    {
+        return Err(f(
+            "arm",
+            "joint_limits",
+            format!("each must be a finite [lower, upper] with lower < upper, got {limits:?}"),
+        ));
+    }
+    if let Some(h) = &config.camera.hand_eye {
+        let all = h
+            .camera_from_gripper_translation
+            .iter()
+            .chain(&h.camera_from_gripper_theta_u);
+        if !all.clone().all(|x| x.is_finite()) {
+            return Err(f(
+                "camera.hand_eye",
+                "camera_from_gripper_translation",
+                "must be finite".into(),
+            ));
+        }
+    }
+    let method = match (method, config.servo.method.as_deref()) {
+        (Some(m), _) => hvs_sim::Method::from(m),
+        (None, None | Some("hvs")) => hvs_sim::Method::Hvs,
+        (None, Some("ibvs")) => hvs_sim::Method::Ibvs,
+        (None, Some("pbvs")) => hvs_sim::Method::Pbvs,
+        (None, Some(other)) => {
+            return Err(f(
+                "servo",
+                "method",
+                format!("`{other}`: expected hvs, ibvs or pbvs"),
+            ));
+        }
+    };
+    let scenario = match &config.scene.scenario {
+        None => Scenario::default(),
+        Some(p) => {
+            let p = if p.is_relative() {
+                path.parent().unwrap_or(Path::new(".")).join(p)
+            } else {
+                p.clone()
+            };
+            Scenario::from_file(&p)?
+        }
+    };
+    Ok(LoadedConfig {
+        config,
+        scenario,
+        method,
+    })
+}
+
+/// Reads robot.toml.
+pub fn load(path: &Path, method: Option<LawName>) -> anyhow::Result<LoadedConfig> {
+    let text = std::fs::read_to_string(path)
+        .map_err(|e| anyhow::anyhow!("robot config {}: cannot read: {e}", path.display()))?;
+    parse(&text, path, method)
+}
+
+#[cfg(test)]
+mod tests {
+    #![allow(clippy::unwrap_used)]
+    use super::*;
+
+    #[test]
+    fn the_example_parses_to_the_defaults() {
+        let text = include_str!("../../../assets/robot.example.toml");
+        let loaded = parse(text, Path::new("robot.example.toml"), None).unwrap();
+        let c = &loaded.config;
+        assert_eq!(c.arm.ur, "127.0.0.1");
+        assert_eq!((c.arm.rtde_port, c.arm.secondary_port), (30004, 30002));
+        assert_eq!(c.safety, SafetySection::default());
+        assert_eq!(loaded.method, hvs_sim::Method::Hvs);
+        let minimal = parse("[arm]\nur = \"h\"\n", Path::new("r.toml"), None).unwrap();
+        assert_eq!(minimal.config.safety, c.safety);
+        assert_eq!(minimal.config.arm.watchdog_hz, c.arm.watchdog_hz);
+    }
+
+    #[test]
+    fn errors_name_the_line_and_key() {
+        let e = parse(
+            "[arm]\nur = \"h\"\nmodel = \"ur10\"\n",
+            Path::new("r.toml"),
+            None,
+        )
+        .unwrap_err()
+        .to_string();
+        assert!(e.contains("r.toml: line 3, key `arm.model`"), "{e}");
+        let e = parse(
+            "[arm]\nur = \"h\"\n[servo]\nmethod = \"vs\"\n",
+            Path::new("r.toml"),
+            None,
+        )
+        .unwrap_err()
+        .to_string();
+        assert!(e.contains("line 4, key `servo.method`: `vs`"), "{e}");
+        let e = parse(
+            "[arm]\nur = \"h\"\njoint_limits = [[1, 0], [0, 1], [0, 1], [0, 1], [0, 1], [0, 1]]\n",
+            Path::new("r.toml"),
+            None,
+        )
+        .unwrap_err()
+        .to_string();
+        assert!(e.contains("line 3, key `arm.joint_limits`"), "{e}");
+    }
+}

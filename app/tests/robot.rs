@@ -1,0 +1,725 @@
+//! `hvs robot` against the UR controller emulator whose arm is the simulator's UR5, over real
+//! RTDE and secondary-interface sockets on loopback: the hardware-in-the-loop episode, every
+//! safety stop with its measured time from the fault to the zero command, the dry run, and bad
+//! input. The runs are real time, so the tests take turns (one lock), to keep their timing
+//! apart on a small machine.
+#![allow(missing_docs, clippy::unwrap_used)]
+
+use std::path::{Path, PathBuf};
+use std::process::Command;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::{Arc, Mutex, MutexGuard};
+use std::time::{Duration, Instant};
+
+use hvs::emulate::SimArm;
+use hvs::robot::{RobotRun, RobotSession, SessionOptions, StopKind, config};
+use hvs_hardware::emulator::{ArmReading, EmulatedArm, EmulatorConfig, EmulatorEvent, UrEmulator};
+use hvs_hardware::rtde::ControllerVersion;
+use hvs_hardware::ur::{MODE_REGISTER, MODE_SPEEDJ, MODE_STOP, SafetyMode};
+use hvs_sim::{Method, Scenario};
+
+/// One control period of the paper's loop: the goal for every fault-to-zero time.
+const PERIOD: Duration = Duration::from_millis(100);
+
+fn serial() -> MutexGuard<'static, ()> {
+    static LOCK: Mutex<()> = Mutex::new(());
+    LOCK.lock()
+        .unwrap_or_else(std::sync::PoisonError::into_inner)
+}
+
+fn temp(name: &str) -> PathBuf {
+    let d = std::env::temp_dir().join(format!("hvs-robot-{}-{name}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&d);
+    std::fs::create_dir_all(&d).unwrap();
+    d
+}
+
+fn poll<T>(timeout: Duration, mut f: impl FnMut() -> Option<T>) -> Option<T> {
+    let deadline = Instant::now() + timeout;
+    loop {
+        if let Some(x) = f() {
+            return Some(x);
+        }
+        if Instant::now() >= deadline {
+            return None;
+        }
+        std::thread::sleep(Duration::from_millis(1));
+    }
+}
+
+/// An emulated e-Series controller whose arm is the simulator's, at `scenario`'s start.
+fn emulator_with(scenario: &Scenario, arm: Option<Box<dyn EmulatedArm>>) -> UrEmulator {
+    let mut config = EmulatorConfig::e_series().on_free_ports();
+    config.initial_q = scenario.robot.joints;
+    let arm = arm.unwrap_or_else(|| Box::new(SimArm::new(scenario).unwrap()));
+    UrEmulator::start_with_arm(&config, arm).unwrap()
+}
+
+/// robot.toml for `emulator` with `extra` appended, in `dir`.
+fn robot_toml(dir: &Path, emulator: &UrEmulator, extra: &str) -> PathBuf {
+    let path = dir.join("robot.toml");
+    std::fs::write(
+        &path,
+        format!(
+            "[arm]\nur = \"127.0.0.1\"\nrtde_port = {}\nsecondary_port = {}\n{extra}",
+            emulator.rtde_addr().port(),
+            emulator.secondary_addr().port()
+        ),
+    )
+    .unwrap();
+    path
+}
+
+fn connect(path: &Path, dry_run: bool, duration_s: Option<f64>) -> (RobotSession, Arc<AtomicBool>) {
+    let loaded = config::load(path, None).unwrap();
+    let flag = Arc::new(AtomicBool::new(false));
+    let options = SessionOptions {
+        method: Method::Hvs,
+        dry_run,
+        speed_scale: 1.0,
+        duration_s,
+        keep_colour: false,
+    };
+    (
+        RobotSession::connect(&loaded, options, flag.clone()).unwrap(),
+        flag,
+    )
+}
+
+fn mode(emulator: &UrEmulator) -> Option<i32> {
+    emulator.input_int_register(MODE_REGISTER)
+}
+
+/// Runs `session` on a thread; after `after` of the run, `inject` the fault; returns the run
+/// and the time from the fault to the emulator's mode register reading stop (`observe`), or
+/// else to the loop sending it (a frozen controller takes no input).
+fn run_with_fault(
+    emulator: &UrEmulator,
+    session: RobotSession,
+    after: Duration,
+    observe: bool,
+    inject: impl FnOnce(),
+) -> (RobotRun, Duration) {
+    std::thread::scope(|s| {
+        let running = s.spawn(move || session.run(&mut |_| {}));
+        std::thread::sleep(after);
+        assert_eq!(
+            mode(emulator),
+            Some(MODE_SPEEDJ),
+            "the arm was servoing before the fault"
+        );
+        let injected = Instant::now();
+        inject();
+        let seen = observe.then(|| {
+            poll(Duration::from_secs(2), || {
+                (mode(emulator) == Some(MODE_STOP)).then(Instant::now)
+            })
+            .expect("the arm was commanded to stop")
+        });
+        let run = running.join().unwrap();
+        let zeroed = seen.or(run.stop.zeroed_at).unwrap();
+        (run, zeroed - injected)
+    })
+}
+
+fn report(case: &str, run: &RobotRun, fault_to_zero: Duration) {
+    println!(
+        "{case}: stopped {:?} at {:.3} s: {}; fault to zero command {:.1} ms (detection to \
+         zero {:.3} ms inside the loop)",
+        run.stop.kind,
+        run.stop.t_s,
+        run.stop.reason,
+        fault_to_zero.as_secs_f64() * 1e3,
+        run.stop.detect_to_zero_ms
+    );
+}
+
+fn paper() -> Scenario {
+    Scenario::default()
+}
+
+#[test]
+fn the_hil_episode_grasps_with_every_arm_command_over_rtde() {
+    let _serial = serial();
+    let dir = temp("hil");
+    let emulator = emulator_with(&paper(), None);
+    let (session, _) = connect(&robot_toml(&dir, &emulator, ""), false, None);
+    let run = session.run(&mut |_| {});
+    let r = &run.result;
+    let summary = hvs::robot::robot_summary(&run);
+    println!("HIL: {}", serde_json::to_string_pretty(&summary).unwrap());
+    println!(
+        "HIL: grasp pose after {:?} s, {} periods; bottle grasped {} held {}",
+        r.grasp_pose_secs, r.iterations, r.grasped, r.gripper_holding
+    );
+    assert_eq!(run.stop.kind, StopKind::Finished, "{}", run.stop.reason);
+    assert!(
+        r.converged && r.grasped && r.gripper_holding,
+        "{:?}",
+        r.failure
+    );
+    // Every period's arm command crossed RTDE and the controller's program took it.
+    let sent: Vec<_> = run.periods.iter().filter(|p| p.qd.is_some()).collect();
+    assert!(sent.len() > 300, "{} commands", sent.len());
+    assert!(
+        sent.iter()
+            .all(|p| p.sequence.is_some() && p.command_to_controller_ms.is_some())
+    );
+    let grasp = r.grasp_pose_secs.unwrap();
+    assert!((25.0..40.0).contains(&grasp), "{grasp} s");
+    // The UR's arm moved (the grasp itself is the local world's ground truth, its arm mirroring
+    // the UR's).
+    let q = emulator.arm_reading().q;
+    let moved = (0..6)
+        .map(|j| (q[j] - run.start_q[j]).abs())
+        .fold(0.0, f64::max);
+    assert!(moved > 0.3, "joints {q:?} from {:?}", run.start_q);
+    assert!(
+        run.tracking.mirror_error_max < 0.02,
+        "the local arm mirrors the UR's: {:?}",
+        run.tracking
+    );
+    emulator.shutdown();
+}
+
+#[test]
+fn a_protective_stop_zeroes_the_command_within_a_period() {
+    let _serial = serial();
+    let dir = temp("protective");
+    let emulator = emulator_with(&paper(), None);
+    let (session, _) = connect(&robot_toml(&dir, &emulator, ""), false, None);
+    let (run, took) = run_with_fault(&emulator, session, Duration::from_secs(2), true, || {
+        emulator.set_safety_mode(SafetyMode::ProtectiveStop);
+    });
+    report("protective stop", &run, took);
+    assert_eq!(run.stop.kind, StopKind::ProtectiveStop);
+    assert!(run.stop.arm_stop_sent);
+    assert!(took < PERIOD, "{took:?}");
+    assert!(
+        run.result
+            .failure
+            .as_deref()
+            .unwrap()
+            .contains("protective")
+    );
+    emulator.shutdown();
+}
+
+#[test]
+fn an_emergency_stop_zeroes_the_command_within_a_period() {
+    let _serial = serial();
+    let dir = temp("estop");
+    let emulator = emulator_with(&paper(), None);
+    let (session, _) = connect(&robot_toml(&dir, &emulator, ""), false, None);
+    let (run, took) = run_with_fault(&emulator, session, Duration::from_secs(2), true, || {
+        emulator.set_safety_mode(SafetyMode::RobotEmergencyStop);
+    });
+    report("emergency stop", &run, took);
+    assert_eq!(run.stop.kind, StopKind::EmergencyStop);
+    assert!(took < PERIOD, "{took:?}");
+    emulator.shutdown();
+}
+
+#[test]
+fn stale_arm_state_zeroes_the_command_within_a_period() {
+    let _serial = serial();
+    let dir = temp("stale-state");
+    let emulator = emulator_with(&paper(), None);
+    let (session, _) = connect(&robot_toml(&dir, &emulator, ""), false, None);
+    let (run, took) = run_with_fault(&emulator, session, Duration::from_secs(2), false, || {
+        emulator.freeze(true);
+    });
+    report("frozen controller", &run, took);
+    assert_eq!(run.stop.kind, StopKind::StaleState);
+    // The state goes stale 50 ms (`stale_state_s`) after the last package.
+    assert!(took < PERIOD, "{took:?}");
+    emulator.freeze(false);
+    emulator.shutdown();
+}
+
+#[test]
+fn a_lost_connection_zeroes_the_base_and_the_watchdog_stops_the_arm() {
+    let _serial = serial();
+    let dir = temp("lost");
+    let emulator = emulator_with(&paper(), None);
+    let (session, _) = connect(&robot_toml(&dir, &emulator, ""), false, None);
+    let (run, fired) = std::thread::scope(|s| {
+        let running = s.spawn(move || session.run(&mut |_| {}));
+        std::thread::sleep(Duration::from_secs(2));
+        assert_eq!(mode(&emulator), Some(MODE_SPEEDJ));
+        let dropped = Instant::now();
+        emulator.drop_connections();
+        let fired = poll(Duration::from_secs(2), || {
+            emulator.events().into_iter().find_map(|e| match e {
+                EmulatorEvent::WatchdogFired { at, .. } if at > dropped => Some(at - dropped),
+                _ => None,
+            })
+        })
+        .expect("the controller's watchdog fired");
+        (running.join().unwrap(), fired)
+    });
+    report("lost connection (watchdog)", &run, fired);
+    assert_eq!(
+        run.stop.kind,
+        StopKind::ConnectionLost,
+        "{}",
+        run.stop.reason
+    );
+    assert!(
+        !run.stop.arm_stop_sent,
+        "the stop cannot reach a lost controller"
+    );
+    assert!(run.stop.base_zeroed);
+    // The watchdog (10 Hz) stops the arm one watchdog period after the last input.
+    assert!(fired < Duration::from_millis(150), "{fired:?}");
+    let at_rest = poll(Duration::from_secs(2), || {
+        let qd = emulator.arm_reading().qd;
+        qd.iter().all(|v| v.abs() < 1e-3).then_some(())
+    });
+    assert!(at_rest.is_some(), "{:?}", emulator.arm_reading().qd);
+    emulator.shutdown();
+}
+
+#[test]
+fn a_stale_frame_zeroes_the_command_in_the_period_it_is_seen() {
+    let _serial = serial();
+    let dir = temp("stale-frame");
+    std::fs::write(dir.join("scene.toml"), "[camera]\nfails_at_s = 2.0\n").unwrap();
+    let emulator = emulator_with(&paper(), None);
+    let path = robot_toml(&dir, &emulator, "[scene]\nscenario = \"scene.toml\"\n");
+    let (session, _) = connect(&path, false, None);
+    let run = session.run(&mut |_| {});
+    println!(
+        "stale frame: stopped {:?} at {:.3} s: {}; zero {:.3} ms after",
+        run.stop.kind, run.stop.t_s, run.stop.reason, run.stop.detect_to_zero_ms
+    );
+    assert_eq!(run.stop.kind, StopKind::StaleFrame, "{}", run.stop.reason);
+    // The last frame is exposed at 1.9 s; it is older than two periods from 2.1 s on, seen at
+    // the next period's start.
+    assert!((2.1..2.25).contains(&run.stop.t_s), "{}", run.stop.t_s);
+    assert!(run.stop.detect_to_zero_ms < PERIOD.as_secs_f64() * 1e3);
+    assert_eq!(mode(&emulator), Some(MODE_STOP));
+    emulator.shutdown();
+}
+
+#[test]
+fn a_joint_about_to_cross_its_limit_is_stopped_before_it() {
+    let _serial = serial();
+    let dir = temp("limit");
+    let emulator = emulator_with(&paper(), None);
+    // Joint 5 starts at 1.2598 rad and the loop's first commands turn it at +0.9 rad/s: a limit
+    // 0.25 rad above its start.
+    let q5 = paper().robot.joints[4];
+    let limit = q5 + 0.25;
+    let limits = format!(
+        "joint_limits = [[-6.3, 6.3], [-6.3, 6.3], [-6.3, 6.3], [-6.3, 6.3], [-6.3, {limit}], \
+         [-6.3, 6.3]]\n"
+    );
+    let (session, _) = connect(&robot_toml(&dir, &emulator, &limits), false, None);
+    let highest = Mutex::new(f64::MIN);
+    let run = std::thread::scope(|s| {
+        let running = s.spawn(move || session.run(&mut |_| {}));
+        while !running.is_finished() {
+            let q = emulator.arm_reading().q[4];
+            let mut h = highest.lock().unwrap();
+            *h = h.max(q);
+            drop(h);
+            std::thread::sleep(Duration::from_millis(1));
+        }
+        running.join().unwrap()
+    });
+    // Until the arm is at rest after the stop.
+    poll(Duration::from_secs(2), || {
+        let r = emulator.arm_reading();
+        let mut h = highest.lock().unwrap();
+        *h = h.max(r.q[4]);
+        r.qd.iter().all(|v| v.abs() < 1e-3).then_some(())
+    })
+    .unwrap();
+    let highest = *highest.lock().unwrap();
+    println!(
+        "joint limit: stopped {:?} at {:.3} s: {}; zero {:.3} ms after; joint 5 reached \
+         {highest:.4} rad, limit {limit:.4} rad",
+        run.stop.kind, run.stop.t_s, run.stop.reason, run.stop.detect_to_zero_ms
+    );
+    assert_eq!(run.stop.kind, StopKind::JointLimit, "{}", run.stop.reason);
+    assert!(
+        run.stop.reason.starts_with("joint 5 "),
+        "{}",
+        run.stop.reason
+    );
+    assert!(highest < limit, "{highest} >= {limit}");
+    assert_eq!(mode(&emulator), Some(MODE_STOP));
+    emulator.shutdown();
+}
+
+/// The simulator's arm, whose third joint reads NaN from `after_s` on.
+struct NanAfter {
+    arm: SimArm,
+    after_s: f64,
+}
+
+impl EmulatedArm for NanAfter {
+    fn advance(&mut self, dt_secs: f64) {
+        self.arm.advance(dt_secs);
+    }
+    fn read(&self) -> ArmReading {
+        let mut r = self.arm.read();
+        if r.time_secs >= self.after_s {
+            r.q[2] = f64::NAN;
+        }
+        r
+    }
+    fn command_speeds(&mut self, qd: [f64; 6], acceleration: f64) {
+        self.arm.command_speeds(qd, acceleration);
+    }
+    fn stop(&mut self, deceleration: f64) {
+        self.arm.stop(deceleration);
+    }
+}
+
+#[test]
+fn a_non_finite_joint_reading_zeroes_the_command_within_a_period() {
+    let _serial = serial();
+    let dir = temp("nan");
+    let arm = NanAfter {
+        arm: SimArm::new(&paper()).unwrap(),
+        after_s: 2.5,
+    };
+    let emulator = emulator_with(&paper(), Some(Box::new(arm)));
+    let (session, _) = connect(&robot_toml(&dir, &emulator, ""), false, None);
+    let run = session.run(&mut |_| {});
+    println!(
+        "non-finite: stopped {:?} at {:.3} s: {}; zero {:.3} ms after",
+        run.stop.kind, run.stop.t_s, run.stop.reason, run.stop.detect_to_zero_ms
+    );
+    assert_eq!(run.stop.kind, StopKind::NonFinite, "{}", run.stop.reason);
+    assert!(run.stop.reason.contains("joint 3"), "{}", run.stop.reason);
+    assert!(run.stop.arm_stop_sent);
+    assert_eq!(mode(&emulator), Some(MODE_STOP));
+    emulator.shutdown();
+}
+
+#[test]
+fn a_panic_in_the_loop_zeroes_the_command_within_a_period() {
+    let _serial = serial();
+    let dir = temp("panic");
+    let emulator = emulator_with(&paper(), None);
+    let (session, _) = connect(&robot_toml(&dir, &emulator, ""), false, None);
+    let panicked_at = Mutex::new(None);
+    let run = session.run(&mut |view| {
+        if view.index == 20 {
+            *panicked_at.lock().unwrap() = Some(Instant::now());
+            panic!("a test's injected panic");
+        }
+    });
+    let at = panicked_at.lock().unwrap().unwrap();
+    let took = run.stop.zeroed_at.unwrap() - at;
+    println!(
+        "panic: stopped {:?} at {:.3} s: {}; panic to zero command {:.3} ms",
+        run.stop.kind,
+        run.stop.t_s,
+        run.stop.reason,
+        took.as_secs_f64() * 1e3
+    );
+    assert!(took < PERIOD, "{took:?}");
+    assert_eq!(run.stop.kind, StopKind::Panic);
+    assert!(run.stop.reason.contains("a test's injected panic"));
+    assert!(run.stop.arm_stop_sent && run.stop.detect_to_zero_ms < 100.0);
+    assert_eq!(mode(&emulator), Some(MODE_STOP));
+    emulator.shutdown();
+}
+
+#[test]
+fn an_interruption_zeroes_the_command_within_a_period() {
+    let _serial = serial();
+    let dir = temp("interrupt");
+    let emulator = emulator_with(&paper(), None);
+    let (session, flag) = connect(&robot_toml(&dir, &emulator, ""), false, None);
+    let (run, took) = run_with_fault(&emulator, session, Duration::from_secs(2), true, || {
+        flag.store(true, Ordering::SeqCst);
+    });
+    report("interrupt", &run, took);
+    assert_eq!(run.stop.kind, StopKind::Interrupted);
+    assert!(took < PERIOD, "{took:?}");
+    emulator.shutdown();
+}
+
+#[test]
+fn a_dry_run_reads_and_logs_but_sends_nothing() {
+    let _serial = serial();
+    let dir = temp("dry");
+    let emulator = emulator_with(&paper(), None);
+    let before = emulator.arm_reading();
+    let (session, _) = connect(&robot_toml(&dir, &emulator, ""), true, Some(2.0));
+    let run = session.run(&mut |_| {});
+    let after = emulator.arm_reading();
+    assert_eq!(run.stop.kind, StopKind::Duration, "{}", run.stop.reason);
+    assert!(run.dry_run);
+    // Would-be commands are logged (the marker is in view: the law asks for motion), none sent.
+    assert_eq!(run.periods.len(), 20);
+    assert!(run.periods.iter().all(|p| p.sequence.is_none()));
+    let moving = run
+        .periods
+        .iter()
+        .filter(|p| p.qd.is_some_and(|q| q.iter().any(|v| v.abs() > 1e-3)))
+        .count();
+    assert!(moving >= 15, "{moving} periods with a would-be motion");
+    // No program reached the controller, and the arm did not move.
+    let programs = emulator
+        .events()
+        .into_iter()
+        .filter(|e| matches!(e, EmulatorEvent::ProgramReceived { .. }))
+        .count();
+    assert_eq!(programs, 0);
+    // (The simulated arm holds with velocity motors at zero speed: it sags under gravity by
+    // well under a milliradian; a commanded motion would be 0.1 rad and more.)
+    let moved = (0..6)
+        .map(|j| (after.q[j] - before.q[j]).abs())
+        .fold(0.0, f64::max);
+    assert!(moved < 5e-3, "the arm moved {moved} rad");
+    assert_ne!(mode(&emulator), Some(MODE_SPEEDJ));
+    emulator.shutdown();
+}
+
+// The binary, as a user runs it: signals, exit codes, the files, bad input.
+
+fn hvs_robot(config: &Path, out: &Path, extra: &[&str]) -> Command {
+    let mut c = Command::new(env!("CARGO_BIN_EXE_hvs"));
+    c.args(["robot", "--config"])
+        .arg(config)
+        .arg("--out")
+        .arg(out)
+        .args(["--max-speed-scale", "1"])
+        .args(extra);
+    c
+}
+
+fn wait_until_servoing(emulator: &UrEmulator) {
+    poll(Duration::from_secs(30), || {
+        (mode(emulator) == Some(MODE_SPEEDJ)).then_some(())
+    })
+    .expect("the run started servoing");
+    std::thread::sleep(Duration::from_millis(500));
+}
+
+#[test]
+fn sigterm_stops_the_arm_within_a_period_and_the_files_say_why() {
+    let _serial = serial();
+    let dir = temp("sigterm");
+    let emulator = emulator_with(&paper(), None);
+    let config = robot_toml(&dir, &emulator, "");
+    let out = dir.join("out");
+    let mut child = hvs_robot(&config, &out, &[]).spawn().unwrap();
+    wait_until_servoing(&emulator);
+    let sent = Instant::now();
+    let status = Command::new("kill")
+        .args(["-TERM", &child.id().to_string()])
+        .status()
+        .unwrap();
+    assert!(status.success());
+    let zeroed = poll(Duration::from_secs(2), || {
+        (mode(&emulator) == Some(MODE_STOP)).then(Instant::now)
+    })
+    .expect("the arm was commanded to stop");
+    let took = zeroed - sent;
+    let exit = child.wait().unwrap();
+    println!(
+        "SIGTERM: signal to zero command {:.1} ms; exit {exit}",
+        took.as_secs_f64() * 1e3
+    );
+    assert_eq!(exit.code(), Some(1));
+    assert!(took < PERIOD, "{took:?}");
+    let summary: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("summary.json")).unwrap()).unwrap();
+    assert_eq!(summary["robot"]["stop"]["kind"], "interrupted");
+    for file in hvs::robot::ROBOT_FILES {
+        assert!(out.join(file).is_file(), "{file}");
+    }
+    emulator.shutdown();
+}
+
+#[test]
+fn sigkill_leaves_the_arm_to_the_controllers_watchdog() {
+    let _serial = serial();
+    let dir = temp("sigkill");
+    let emulator = emulator_with(&paper(), None);
+    let config = robot_toml(&dir, &emulator, "");
+    let mut child = hvs_robot(&config, &dir.join("out"), &[]).spawn().unwrap();
+    wait_until_servoing(&emulator);
+    let killed = Instant::now();
+    child.kill().unwrap();
+    let _ = child.wait();
+    let fired = poll(Duration::from_secs(2), || {
+        emulator.events().into_iter().find_map(|e| match e {
+            EmulatorEvent::WatchdogFired { at, .. } if at > killed => Some(at - killed),
+            _ => None,
+        })
+    })
+    .expect("the controller's watchdog fired");
+    let at_rest = poll(Duration::from_secs(2), || {
+        emulator
+            .arm_reading()
+            .qd
+            .iter()
+            .all(|v| v.abs() < 1e-3)
+            .then(Instant::now)
+    })
+    .expect("the arm came to rest");
+    println!(
+        "SIGKILL: watchdog fired {:.1} ms after the kill, arm at rest {:.1} ms after",
+        fired.as_secs_f64() * 1e3,
+        (at_rest - killed).as_secs_f64() * 1e3
+    );
+    // The watchdog period is 0.1 s (10 Hz): it fires one period after the last input package.
+    assert!(fired < Duration::from_millis(150), "{fired:?}");
+    emulator.shutdown();
+}
+
+fn assert_set_up_error(config: &Path, needle: &str) {
+    let dir = config.parent().unwrap().join("out");
+    let o = hvs_robot(config, &dir, &[]).output().unwrap();
+    let err = String::from_utf8_lossy(&o.stderr);
+    println!("{needle}: {}", err.trim());
+    assert_eq!(o.status.code(), Some(2), "{err}");
+    assert!(!err.contains("panicked"), "{err}");
+    assert!(err.contains(needle), "expected `{needle}` in: {err}");
+}
+
+#[test]
+fn bad_input_is_a_clear_error_and_nothing_moves() {
+    let _serial = serial();
+    let dir = temp("bad");
+    let write = |name: &str, text: &str| {
+        let p = dir.join(name);
+        std::fs::write(&p, text).unwrap();
+        p
+    };
+    // robot.toml itself.
+    assert_set_up_error(&write("missing.toml", "[safety]\n"), "missing field `arm`");
+    assert_set_up_error(
+        &write("typo.toml", "[arm]\nur = \"127.0.0.1\"\nwatchdog = 10\n"),
+        "unknown field `watchdog`",
+    );
+    assert_set_up_error(
+        &write(
+            "scale.toml",
+            "[arm]\nur = \"h\"\n\n[safety]\nmax_speed_scale = 2\n",
+        ),
+        "line 5, key `safety.max_speed_scale`: must be in (0, 1], got 2",
+    );
+    assert_set_up_error(
+        &write(
+            "scene.toml",
+            "[arm]\nur = \"h\"\n[scene]\nscenario = \"nope.toml\"\n",
+        ),
+        "nope.toml",
+    );
+    // A host that does not resolve, a port nobody listens on.
+    assert_set_up_error(
+        &write("host.toml", "[arm]\nur = \"no-such-host.invalid\"\n"),
+        "cannot resolve `no-such-host.invalid`",
+    );
+    let closed = std::net::TcpListener::bind("127.0.0.1:0").unwrap();
+    let port = closed.local_addr().unwrap().port();
+    drop(closed);
+    assert_set_up_error(
+        &write(
+            "port.toml",
+            &format!("[arm]\nur = \"127.0.0.1\"\nrtde_port = {port}\n"),
+        ),
+        "refused",
+    );
+    // A controller that refuses protocol version 2, one that lacks the registers hvs uses (an
+    // old CB3), one that sends garbage.
+    let mut config = EmulatorConfig::e_series().on_free_ports();
+    config.refuse_protocol = true;
+    let refusing = UrEmulator::start(&config).unwrap();
+    assert_set_up_error(&robot_toml(&dir, &refusing, ""), "protocol version");
+    refusing.shutdown();
+    let mut config = EmulatorConfig::cb3().on_free_ports();
+    config.version = ControllerVersion::new(3, 3, 0, 0);
+    let old = UrEmulator::start(&config).unwrap();
+    assert_set_up_error(&robot_toml(&dir, &old, ""), "register");
+    old.shutdown();
+    let garbage = std::net::TcpListener::bind("127.0.0.1:0").unwrap();
+    let port = garbage.local_addr().unwrap().port();
+    let server = std::thread::spawn(move || {
+        use std::io::Write;
+        if let Ok((mut s, _)) = garbage.accept() {
+            let _ = s.write_all(b"\x00\x05Zhello, this is not RTDE at all\r\n");
+            std::thread::sleep(Duration::from_millis(500));
+        }
+    });
+    assert_set_up_error(
+        &write(
+            "garbage.toml",
+            &format!("[arm]\nur = \"127.0.0.1\"\nrtde_port = {port}\n"),
+        ),
+        "invalid RTDE data",
+    );
+    server.join().unwrap();
+}
+
+#[test]
+fn the_emulator_binary_serves_a_dry_run_of_the_robot_binary() {
+    use std::io::BufRead;
+    let _serial = serial();
+    let dir = temp("binaries");
+    let mut emulator = Command::new(env!("CARGO_BIN_EXE_hvs"))
+        .args([
+            "emulate",
+            "ur",
+            "--sim",
+            "--rtde-port",
+            "0",
+            "--secondary-port",
+            "0",
+        ])
+        .args(["--seconds", "20"])
+        .stdout(std::process::Stdio::piped())
+        .spawn()
+        .unwrap();
+    let mut banner = String::new();
+    std::io::BufReader::new(emulator.stdout.take().unwrap())
+        .read_line(&mut banner)
+        .unwrap();
+    println!("{}", banner.trim());
+    let port_after = |key: &str| -> u16 {
+        let rest = &banner[banner.find(key).unwrap() + key.len()..];
+        let addr = rest.split([',', ' ', '\n']).next().unwrap();
+        addr.rsplit(':').next().unwrap().parse().unwrap()
+    };
+    let (rtde, secondary) = (
+        port_after("RTDE on "),
+        port_after("secondary interface on "),
+    );
+    let config = dir.join("robot.toml");
+    std::fs::write(
+        &config,
+        format!("[arm]\nur = \"127.0.0.1\"\nrtde_port = {rtde}\nsecondary_port = {secondary}\n"),
+    )
+    .unwrap();
+    let out = dir.join("out");
+    let o = hvs_robot(&config, &out, &["--dry-run", "--duration", "1"])
+        .output()
+        .unwrap();
+    let _ = emulator.kill();
+    let _ = emulator.wait();
+    let stdout = String::from_utf8_lossy(&o.stdout);
+    println!("{stdout}");
+    assert_eq!(
+        o.status.code(),
+        Some(0),
+        "{}",
+        String::from_utf8_lossy(&o.stderr)
+    );
+    assert!(stdout.contains("dry run"), "{stdout}");
+    let csv = std::fs::read_to_string(out.join("commands.csv")).unwrap();
+    let rows: Vec<&str> = csv.lines().skip(1).collect();
+    assert_eq!(rows.len(), 10, "{csv}");
+    assert!(
+        rows.iter().all(|r| r.split(',').nth(2) == Some("1")),
+        "{csv}"
+    );
+}
