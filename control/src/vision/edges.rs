@@ -5,6 +5,14 @@
 //! This is more accurate than corner detectors on L-shaped corners (which are pulled inwards,
 //! about 0.27 px with OpenCV's `cornerSubPix`): a straight edge stays straight under
 //! perspective, and a symmetric blur moves no edge located by its area (see `edge_points`).
+//!
+//! Blur is modelled, not assumed away: each pass measures the edge spread (the standard
+//! deviation of a Gaussian blur, from the width of the profiles' transition) and the next pass
+//! reaches far enough across the edge (3.5 spreads each side, where the square allows) for the
+//! profile to contain the whole transition. What a symmetric blur cannot do, a nonlinear camera
+//! response (gamma) then does: it moves every edge in or out by the same amount, which the
+//! layout test measures and removes (see `super::layout`), because the marker's square size is
+//! known.
 
 use image::GrayImage;
 use nalgebra::{Matrix2, Vector2};
@@ -28,14 +36,70 @@ pub(crate) fn sample(img: &GrayImage, p: &Vector2<f64>) -> Option<f64> {
     Some(top * (1.0 - fy) + bottom * fy)
 }
 
-/// A line through `point` along unit `dir`.
-#[derive(Debug, Clone, Copy)]
-struct Line {
-    point: Vector2<f64>,
-    dir: Vector2<f64>,
+/// A fitted edge: the line through `point` along unit `dir`, `normal` pointing out of the
+/// square, and what the fit says of its precision.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub(crate) struct EdgeLine {
+    pub point: Vector2<f64>,
+    pub dir: Vector2<f64>,
+    pub normal: Vector2<f64>,
+    /// Edge points used.
+    pub count: usize,
+    /// RMS distance of those points from the line (px).
+    pub residual_rms: f64,
+    /// The points' noise (px): the smaller of the residual and the RMS of successive
+    /// differences over √2.
+    pub noise_rms: f64,
+    /// Standard deviation of the points' positions along the line (px).
+    pub spread: f64,
 }
 
-fn fit_line(points: &[Vector2<f64>]) -> Option<Line> {
+impl EdgeLine {
+    /// Variance (px²) of the line's position across itself at `p`, from the noise of its
+    /// points: the offset's variance σ²/n plus the direction's, σ²/(n spread²), times the lever
+    /// arm from the points' mean. The noise is floored at 0.02 px (quantization).
+    fn position_variance(&self, p: &Vector2<f64>) -> f64 {
+        let n = self.count.max(1) as f64;
+        let sigma2 = self.noise_rms.max(0.02).powi(2);
+        let along = (p - self.point).dot(&self.dir);
+        sigma2 / n * (1.0 + along * along / self.spread.max(0.5).powi(2))
+    }
+}
+
+/// A refined square: corners (in the order given), the four edge lines (line k from corner k to
+/// corner k+1) and the edge spread measured on its profiles.
+#[derive(Debug, Clone, PartialEq)]
+pub(crate) struct RefinedSquare {
+    pub corners: [Vector2<f64>; 4],
+    pub lines: [EdgeLine; 4],
+    /// Edge spread (px): the standard deviation of a Gaussian blur, pixel area included.
+    pub blur_px: f64,
+}
+
+impl RefinedSquare {
+    /// Variance (px², summed over x and y) of corner `k`, propagated from its two lines.
+    pub fn corner_variance(&self, k: usize) -> f64 {
+        let (a, b) = (&self.lines[(k + 3) % 4], &self.lines[k]);
+        let c = self.corners[k];
+        // c solves [na; nb] c = [da; db]: cov = N⁻¹ diag(va, vb) N⁻ᵀ.
+        let n = Matrix2::new(a.normal.x, a.normal.y, b.normal.x, b.normal.y);
+        let Some(inv) = n.try_inverse() else {
+            return f64::INFINITY;
+        };
+        let d = Matrix2::new(a.position_variance(&c), 0.0, 0.0, b.position_variance(&c));
+        (inv * d * inv.transpose()).trace()
+    }
+
+    /// How far corner `k` moves when every edge moves outwards by one pixel.
+    pub fn corner_growth(&self, k: usize) -> Vector2<f64> {
+        let (a, b) = (&self.lines[(k + 3) % 4], &self.lines[k]);
+        let n = Matrix2::new(a.normal.x, a.normal.y, b.normal.x, b.normal.y);
+        n.try_inverse()
+            .map_or(Vector2::zeros(), |inv| inv * Vector2::new(1.0, 1.0))
+    }
+}
+
+fn fit_line(points: &[Vector2<f64>]) -> Option<(Vector2<f64>, Vector2<f64>)> {
     if points.len() < 3 {
         return None;
     }
@@ -47,192 +111,349 @@ fn fit_line(points: &[Vector2<f64>]) -> Option<Line> {
         cov += d * d.transpose();
     }
     let eig = cov.symmetric_eigen();
-    let k = if eig.eigenvalues[0] > eig.eigenvalues[1] {
-        0
-    } else {
-        1
-    };
+    let k = usize::from(eig.eigenvalues[0] <= eig.eigenvalues[1]);
     let dir: Vector2<f64> = eig.eigenvectors.column(k).into_owned();
-    (dir.norm() > 0.5).then_some(Line { point: mean, dir })
+    (dir.norm() > 0.5 && dir.iter().all(|x| x.is_finite())).then_some((mean, dir))
 }
 
-fn intersect(a: &Line, b: &Line) -> Option<Vector2<f64>> {
-    let cross = a.dir.x * b.dir.y - a.dir.y * b.dir.x;
+fn intersect(
+    pa: &Vector2<f64>,
+    da: &Vector2<f64>,
+    pb: &Vector2<f64>,
+    db: &Vector2<f64>,
+) -> Option<Vector2<f64>> {
+    let cross = da.x * db.y - da.y * db.x;
     if cross.abs() < 1e-6 {
         return None;
     }
-    let d = b.point - a.point;
-    let s = (d.x * b.dir.y - d.y * b.dir.x) / cross;
-    Some(a.point + a.dir * s)
+    let d = pb - pa;
+    let s = (d.x * db.y - d.y * db.x) / cross;
+    let p = pa + da * s;
+    p.iter().all(|x| x.is_finite()).then_some(p)
 }
 
-/// Edge points along the side from `a` to `b` of a dark square centred at `centre`.
+/// How far the profiles of one pass reach, and how finely they are sampled.
+#[derive(Debug, Clone, Copy)]
+struct Reach {
+    /// Into the square (px).
+    inside: f64,
+    /// Out of it, onto the board (px).
+    outside: f64,
+    /// Sample spacing (px).
+    step: f64,
+    /// The dark level, where the profiles cannot reach the dark plateau (a small, blurred
+    /// square); `None`: from the profiles' inner ends.
+    dark_level: Option<f64>,
+}
+
+/// Edge points along the side from `a` to `b`, with `normal` pointing out of the square, and
+/// the profiles' edge spreads.
 ///
 /// Each point comes from an intensity profile across the side, from inside (dark) to outside
-/// (light), sampled every `step` px over ±`reach`. The edge's offset is the area under the
-/// normalized darkness `(light − I)/(light − dark)` minus `reach`: exact for a step edge under
-/// any symmetric blur, and for box-integrated pixels (a pixel sum is the exact integral), where
-/// a 50 % crossing by linear interpolation is biased by up to 0.1 px depending on the edge's
-/// sub-pixel phase. The plateau levels are fitted along the side over all its profiles, so that
-/// noise in them is not multiplied by the profile length.
+/// (light). The edge's offset is the area under the normalized darkness
+/// `(light − I)/(light − dark)` minus the inner reach: exact for a straight step edge under any
+/// symmetric blur, and for box-integrated pixels (a pixel sum is the exact integral), where a
+/// 50 % crossing by linear interpolation is biased by up to 0.1 px depending on the edge's
+/// sub-pixel phase. The plateau levels are fitted along the side over all its profiles (a
+/// quadratic, for uneven light and for the darkening that a blur brings near the corners), so
+/// that noise in them is not multiplied by the profile length. The spread of a profile is
+/// `√π ∫ d (1 − d)`, the standard deviation for a Gaussian edge. Where the profiles cannot
+/// reach the dark plateau (a small, blurred square), `reach.dark_level` is the dark level.
 fn edge_points(
     img: &GrayImage,
     a: &Vector2<f64>,
     b: &Vector2<f64>,
-    centre: &Vector2<f64>,
-    reach: f64,
-    step: f64,
-) -> Vec<Vector2<f64>> {
+    normal: &Vector2<f64>,
+    reach: Reach,
+    points: &mut Vec<Vector2<f64>>,
+    spreads: &mut Vec<f64>,
+) {
+    points.clear();
     let along = b - a;
     let len = along.norm();
-    let dir = along / len;
-    let mut normal = Vector2::new(-dir.y, dir.x);
-    if normal.dot(&((a + b) * 0.5 - centre)) < 0.0 {
-        normal = -normal;
-    }
     let samples = ((len * 0.6) as usize).clamp(5, 32);
-    let steps = (2.0 * reach / step).ceil() as usize;
-    let step = 2.0 * reach / steps as f64;
-    let ends = (steps / 8).max(2); // the outermost reach/4 on each side
+    let steps = ((reach.inside + reach.outside) / reach.step)
+        .ceil()
+        .max(4.0) as usize;
+    let step = (reach.inside + reach.outside) / steps as f64;
+    // The innermost and outermost quarter of the inner and outer reach: the plateaus.
+    let dark_end = ((reach.inside / 4.0 / step) as usize).max(1);
+    let light_start = steps - ((reach.outside / 4.0 / step) as usize).max(1);
     let mut profiles: Vec<(f64, Vector2<f64>, Vec<f64>)> = Vec::with_capacity(samples);
     for s in 0..samples {
         // Stay clear of the corners, which blur and thresholding round off.
         let t = 0.2 + 0.6 * (s as f64 + 0.5) / samples as f64;
         let base = a + along * t;
+        let start = base - normal * reach.inside;
         let profile: Option<Vec<f64>> = (0..=steps)
-            .map(|j| sample(img, &(base + normal * (-reach + j as f64 * step))))
+            .map(|j| sample(img, &(start + normal * (j as f64 * step))))
             .collect();
         if let Some(p) = profile {
-            profiles.push((t, base, p));
+            profiles.push((t - 0.5, base, p));
         }
     }
     if profiles.len() < 3 {
-        return Vec::new();
+        return;
     }
-    // Plateau levels as straight lines along the side: uneven light changes them from one end
-    // to the other, and a fit over all profiles still averages the noise away.
-    let level_fit = |range: std::ops::Range<usize>| {
-        let pts: Vec<(f64, f64)> = profiles
+    let dark_profiles = level_fit(profiles.iter().map(|(t, _, p)| (*t, mean(&p[..dark_end]))));
+    let dark = |t: f64| reach.dark_level.unwrap_or_else(|| dark_profiles(t));
+    let light = level_fit(
+        profiles
             .iter()
-            .map(|(t, _, p)| {
-                (
-                    *t,
-                    p[range.clone()].iter().sum::<f64>() / range.len() as f64,
-                )
-            })
-            .collect();
-        let n = pts.len() as f64;
-        let (mt, mv) = (
-            pts.iter().map(|p| p.0).sum::<f64>() / n,
-            pts.iter().map(|p| p.1).sum::<f64>() / n,
-        );
-        let stt: f64 = pts.iter().map(|p| (p.0 - mt).powi(2)).sum();
-        let slope = if stt > 0.0 {
-            pts.iter().map(|p| (p.0 - mt) * (p.1 - mv)).sum::<f64>() / stt
-        } else {
-            0.0
-        };
-        move |t: f64| mv + slope * (t - mt)
-    };
-    let dark = level_fit(0..ends);
-    let light = level_fit(steps + 1 - ends..steps + 1);
-    let mut out = Vec::with_capacity(profiles.len());
+            .map(|(t, _, p)| (*t, mean(&p[light_start..]))),
+    );
     for (t, base, p) in &profiles {
         let (dk, lt) = (dark(*t), light(*t));
         if lt - dk < 8.0 {
             continue;
         }
-        let d = |v: f64| ((lt - v) / (lt - dk)).clamp(-0.5, 1.5);
+        let d = |v: f64| (lt - v) / (lt - dk);
         // Trapezoid rule over the profile.
-        let area = (0..steps)
-            .map(|j| 0.5 * (d(p[j]) + d(p[j + 1])) * step)
-            .sum::<f64>();
-        let o = area - reach;
-        if o.abs() < reach - 0.5 {
-            out.push(base + normal * o);
+        let (mut area, mut width) = (0.0, 0.0);
+        for j in 0..steps {
+            let (d0, d1) = (d(p[j]), d(p[j + 1]));
+            area += 0.5 * (d0.clamp(-0.5, 1.5) + d1.clamp(-0.5, 1.5)) * step;
+            let (c0, c1) = (d0.clamp(0.0, 1.0), d1.clamp(0.0, 1.0));
+            width += 0.5 * (c0 * (1.0 - c0) + c1 * (1.0 - c1)) * step;
+        }
+        let o = area - reach.inside;
+        if o > -reach.inside + 0.5 && o < reach.outside - 0.5 {
+            points.push(base + normal * o);
+            spreads.push(width * std::f64::consts::PI.sqrt());
         }
     }
-    out
 }
 
-/// Refines the corners (top-left, top-right, bottom-right, bottom-left) of one dark square.
-/// `None` when a side has too few usable edge points or the result moved implausibly far.
+/// Mean intensity over the middle of a quadrilateral (bilinear parameters 0.3-0.7).
+fn interior_level(img: &GrayImage, c: &[Vector2<f64>; 4]) -> Option<f64> {
+    let (mut sum, mut n) = (0.0, 0);
+    for i in 0..7 {
+        for j in 0..7 {
+            let (u, v) = (
+                0.3 + 0.4 * f64::from(i) / 6.0,
+                0.3 + 0.4 * f64::from(j) / 6.0,
+            );
+            let p = (c[0] * (1.0 - u) + c[1] * u) * (1.0 - v) + (c[3] * (1.0 - u) + c[2] * u) * v;
+            if let Some(x) = sample(img, &p) {
+                sum += x;
+                n += 1;
+            }
+        }
+    }
+    (n > 0).then(|| sum / f64::from(n))
+}
+
+fn mean(v: &[f64]) -> f64 {
+    v.iter().sum::<f64>() / v.len().max(1) as f64
+}
+
+/// A plateau level along the side: least-squares quadratic in t (t in [−0.3, 0.3]), or a
+/// straight line when there are fewer than eight profiles.
+fn level_fit(samples: impl Iterator<Item = (f64, f64)>) -> impl Fn(f64) -> f64 {
+    let pts: Vec<(f64, f64)> = samples.collect();
+    let n = pts.len() as f64;
+    let quadratic = pts.len() >= 8;
+    // Normal equations in the basis 1, t, t² (t is centred, so they are well conditioned).
+    let mut m = nalgebra::Matrix3::zeros();
+    let mut r = nalgebra::Vector3::zeros();
+    for &(t, v) in &pts {
+        let basis = nalgebra::Vector3::new(1.0, t, if quadratic { t * t } else { 0.0 });
+        m += basis * basis.transpose();
+        r += basis * v;
+    }
+    if !quadratic {
+        m[(2, 2)] = 1.0;
+    }
+    let mean_v = pts.iter().map(|p| p.1).sum::<f64>() / n.max(1.0);
+    let coef = m
+        .try_inverse()
+        .map_or(nalgebra::Vector3::new(mean_v, 0.0, 0.0), |inv| inv * r);
+    move |t: f64| coef[0] + coef[1] * t + coef[2] * t * t
+}
+
+/// One side's line from its edge points: a fit, one pass of outlier rejection (specks, a
+/// neighbouring edge), a refit.
+fn side_line(pts: &[Vector2<f64>], outward: &Vector2<f64>) -> Option<EdgeLine> {
+    let (point, dir) = fit_line(pts)?;
+    let normal = Vector2::new(-dir.y, dir.x);
+    let residuals: Vec<f64> = pts.iter().map(|p| (p - point).dot(&normal).abs()).collect();
+    let mut sorted = residuals.clone();
+    sorted.sort_by(f64::total_cmp);
+    let mad = sorted[sorted.len() / 2];
+    let keep: Vec<Vector2<f64>> = pts
+        .iter()
+        .zip(&residuals)
+        .filter(|(_, r)| **r <= (4.5 * mad).max(0.35))
+        .map(|(p, _)| *p)
+        .collect();
+    let (point, dir) = fit_line(&keep).unwrap_or((point, dir));
+    let used: &[Vector2<f64>] = if keep.len() >= 3 { &keep } else { pts };
+    let mut normal = Vector2::new(-dir.y, dir.x);
+    if normal.dot(outward) < 0.0 {
+        normal = -normal;
+    }
+    let n = used.len() as f64;
+    let residual_rms = (used
+        .iter()
+        .map(|p| (p - point).dot(&normal).powi(2))
+        .sum::<f64>()
+        / (n - 2.0).max(1.0))
+    .sqrt();
+    let spread = (used
+        .iter()
+        .map(|p| (p - point).dot(&dir).powi(2))
+        .sum::<f64>()
+        / n)
+        .sqrt();
+    // The noise alone, from successive differences of the points' offsets (they come in order
+    // along the side): a curved outline (a disc is no square) has a large residual about its
+    // line but small successive differences, and its curvature must not pass for noise.
+    let offsets: Vec<f64> = used.iter().map(|p| (p - point).dot(&normal)).collect();
+    let successive = (offsets
+        .windows(2)
+        .map(|w| (w[1] - w[0]).powi(2))
+        .sum::<f64>()
+        / (2.0 * (n - 1.0)).max(1.0))
+    .sqrt();
+    Some(EdgeLine {
+        point,
+        dir,
+        normal,
+        count: used.len(),
+        residual_rms,
+        noise_rms: successive.min(residual_rms),
+        spread,
+    })
+}
+
+fn median(mut v: Vec<f64>) -> Option<f64> {
+    v.retain(|x| x.is_finite());
+    if v.is_empty() {
+        return None;
+    }
+    v.sort_by(f64::total_cmp);
+    Some(v[v.len() / 2])
+}
+
+/// Refines the corners (in image-clockwise order) of one dark square from approximate ones,
+/// `initial_error_px` being about how far those may be off. Passes repeat until the corners
+/// move less than 0.005 px, at most `max_passes` times. `None` when a side has too few usable
+/// edge points or the corners wander implausibly far.
 pub(crate) fn refine_square(
     img: &GrayImage,
     approx: &[Vector2<f64>; 4],
-    iterations: usize,
-) -> Option<[Vector2<f64>; 4]> {
+    initial_error_px: f64,
+    max_passes: usize,
+) -> Option<RefinedSquare> {
     let mut corners = *approx;
-    for it in 0..iterations.max(1) {
+    let mut blur = 1.0f64;
+    let mut lines: Option<[EdgeLine; 4]> = None;
+    let (mut points, mut spreads) = (Vec::with_capacity(32), Vec::with_capacity(128));
+    let limit = 2.0 * initial_error_px + 2.0;
+    for pass in 0..max_passes.max(2) {
         let centre = corners.iter().sum::<Vector2<f64>>() / 4.0;
         let shortest = (0..4)
             .map(|k| (corners[(k + 1) % 4] - corners[k]).norm())
             .fold(f64::INFINITY, f64::min);
-        if shortest < 3.0 {
+        if shortest.is_nan() || shortest < 2.5 {
             return None;
         }
-        // A coarse first pass (the outline's corners are within a pixel or two), then a fine one.
-        let (reach, step) = if it == 0 {
-            ((0.3 * shortest).clamp(2.0, 6.0), 0.5)
+        // Far enough across the edge to hold its whole transition (3.5 spreads) and, on the
+        // first pass, the initial error; never beyond the middle of the square inside, nor
+        // more than a side's length onto the board outside.
+        let wanted = if pass == 0 {
+            initial_error_px + 3.5 * blur + 0.5
         } else {
-            ((0.25 * shortest).clamp(2.0, 5.0), 0.25)
+            3.5 * blur + 1.0
         };
-        let mut lines = [None; 4];
-        for (k, line) in lines.iter_mut().enumerate() {
-            let pts = edge_points(
-                img,
-                &corners[k],
-                &corners[(k + 1) % 4],
-                &centre,
-                reach,
-                step,
-            );
-            let first = fit_line(&pts)?;
-            // One pass of outlier rejection (specks, a neighbouring edge), then refit.
-            let normal = Vector2::new(-first.dir.y, first.dir.x);
-            let residuals: Vec<f64> = pts
-                .iter()
-                .map(|p| (p - first.point).dot(&normal).abs())
-                .collect();
-            let mut sorted = residuals.clone();
-            sorted.sort_by(f64::total_cmp);
-            let mad = sorted[sorted.len() / 2];
-            let keep: Vec<Vector2<f64>> = pts
-                .iter()
-                .zip(&residuals)
-                .filter(|(_, r)| **r <= (4.5 * mad).max(0.35))
-                .map(|(p, _)| *p)
-                .collect();
-            *line = Some(fit_line(&keep).unwrap_or(first));
+        let reach = Reach {
+            inside: wanted.clamp(1.5, (0.45 * shortest).max(1.5)),
+            outside: wanted.clamp(2.0, (0.9 * shortest).max(2.0)),
+            step: if pass == 0 { 0.5 } else { 0.25 },
+            dark_level: None,
+        };
+        spreads.clear();
+        let normals: [Vector2<f64>; 4] = std::array::from_fn(|k| {
+            let (a, b) = (corners[k], corners[(k + 1) % 4]);
+            let dir = (b - a) / (b - a).norm().max(1e-12);
+            let normal = Vector2::new(-dir.y, dir.x);
+            if normal.dot(&((a + b) * 0.5 - centre)) < 0.0 {
+                -normal
+            } else {
+                normal
+            }
+        });
+        let interior = interior_level(img, &corners);
+        let mut fitted = Vec::with_capacity(4);
+        for k in 0..4 {
+            let (a, b) = (corners[k], corners[(k + 1) % 4]);
+            let normal = normals[k];
+            // Profiles near an acute corner would leave the square through the adjacent side:
+            // reach in only so far that the inner plateau stays 1.5 spreads inside.
+            let margin = 1.5 * blur;
+            let mut inside = reach.inside;
+            for (base, q, m) in [
+                (a + (b - a) * 0.2, a, -normals[(k + 3) % 4]),
+                (a + (b - a) * 0.8, b, -normals[(k + 1) % 4]),
+            ] {
+                let (depth, rate) = ((base - q).dot(&m), (-normal).dot(&m));
+                if rate < 0.0 {
+                    inside = inside.min((depth - margin) / -rate);
+                }
+            }
+            let inside = inside.max(1.5);
+            // Without room for a plateau (2 spreads past the edge), the interior gives it.
+            let dark = (inside < 2.0 * blur + 0.5).then_some(interior).flatten();
+            let side_reach = Reach {
+                inside,
+                dark_level: dark,
+                ..reach
+            };
+            edge_points(img, &a, &b, &normal, side_reach, &mut points, &mut spreads);
+            fitted.push(side_line(&points, &normal)?);
         }
+        let fitted: [EdgeLine; 4] = [fitted[0], fitted[1], fitted[2], fitted[3]];
         let mut refined = corners;
         for (k, corner) in refined.iter_mut().enumerate() {
-            let (prev, next) = (lines[(k + 3) % 4]?, lines[k]?);
-            *corner = intersect(&prev, &next)?;
+            let (prev, next) = (&fitted[(k + 3) % 4], &fitted[k]);
+            *corner = intersect(&prev.point, &prev.dir, &next.point, &next.dir)?;
+        }
+        let from_start = refined
+            .iter()
+            .zip(approx)
+            .map(|(a, b)| (a - b).norm())
+            .fold(0.0, f64::max);
+        if from_start.is_nan() || from_start > limit.max(0.5 * shortest) {
+            return None;
         }
         let moved = refined
             .iter()
             .zip(&corners)
             .map(|(a, b)| (a - b).norm())
             .fold(0.0, f64::max);
-        if moved.is_nan() || moved > reach * 1.5 + 1.0 {
-            return None;
+        if let Some(b) = median(spreads.clone()) {
+            blur = b.clamp(0.3, 4.0);
         }
         corners = refined;
+        lines = Some(fitted);
+        if pass >= 1 && moved < 0.005 {
+            break;
+        }
     }
-    Some(corners)
+    Some(RefinedSquare {
+        corners,
+        lines: lines?,
+        blur_px: blur,
+    })
 }
 
 /// The intersection of the diagonals of a quadrilateral (corners in order): the projection of
 /// a square's centre, which a blob centroid is not.
 pub(crate) fn diagonal_intersection(c: &[Vector2<f64>; 4]) -> Option<Vector2<f64>> {
-    let d1 = Line {
-        point: c[0],
-        dir: (c[2] - c[0]).normalize(),
-    };
-    let d2 = Line {
-        point: c[1],
-        dir: (c[3] - c[1]).normalize(),
-    };
-    intersect(&d1, &d2)
+    let (d1, d2) = (c[2] - c[0], c[3] - c[1]);
+    let (n1, n2) = (d1.norm(), d2.norm());
+    if !(n1 > 0.0 && n2 > 0.0) {
+        return None;
+    }
+    intersect(&c[0], &(d1 / n1), &c[1], &(d2 / n2))
 }

@@ -2,13 +2,15 @@
 //!
 //! Runs on any 8-bit grey image, simulated or from a real camera.
 
-pub use detector::{DetectorConfig, MarkerDetection, NotFound, detect};
+pub use detector::{DetectorConfig, MarkerDetection, NotFound, Region, detect};
 pub use marker::MarkerModel;
 pub use pose::{PlanarPose, PoseSettings, solve_planar_pose};
 
 pub mod homography;
 
+mod candidates;
 mod detector;
 mod edges;
+mod layout;
 mod marker;
 mod pose;
