@@ -46,24 +46,24 @@ pub(crate) struct Candidates {
 
 /// Halves an image by averaging 2x2 blocks.
 pub(crate) fn downsample2(img: &GrayImage) -> Option<GrayImage> {
-    let (w, h) = (img.width() / 2, img.height() / 2);
-    let raw = img.as_raw();
+    let (w, h) = (img.width() as usize / 2, img.height() as usize / 2);
     let stride = img.width() as usize;
-    let mut out = vec![0u8; w as usize * h as usize];
-    for y in 0..h as usize {
-        let (r0, r1) = (&raw[2 * y * stride..], &raw[(2 * y + 1) * stride..]);
-        for (x, o) in out[y * w as usize..(y + 1) * w as usize]
-            .iter_mut()
-            .enumerate()
-        {
-            let s = u16::from(r0[2 * x])
-                + u16::from(r0[2 * x + 1])
-                + u16::from(r1[2 * x])
-                + u16::from(r1[2 * x + 1]);
-            *o = ((s + 2) / 4) as u8;
+    let mut out = vec![0u8; w * h];
+    if w > 0 {
+        for (y, row) in out.chunks_exact_mut(w).enumerate() {
+            let r0 = &img.as_raw()[2 * y * stride..2 * y * stride + 2 * w];
+            let r1 = &img.as_raw()[(2 * y + 1) * stride..(2 * y + 1) * stride + 2 * w];
+            for ((o, a), b) in row
+                .iter_mut()
+                .zip(r0.chunks_exact(2))
+                .zip(r1.chunks_exact(2))
+            {
+                let s = u16::from(a[0]) + u16::from(a[1]) + u16::from(b[0]) + u16::from(b[1]);
+                *o = ((s + 2) / 4) as u8;
+            }
         }
     }
-    GrayImage::from_raw(w, h, out)
+    GrayImage::from_raw(w as u32, h as u32, out)
 }
 
 /// Otsu's threshold: the level that maximizes the between-class variance of the histogram.

@@ -47,7 +47,7 @@ pub struct DetectorConfig {
     /// as a fraction of the mean square side, added in quadrature (default: 0.004).
     pub layout_model_fraction: f64,
     /// Most passes of edge refinement; passes stop earlier once the corners move less than
-    /// 0.005 px (default: 6).
+    /// 0.005 px (default: 10).
     pub refine_passes: usize,
 }
 
@@ -59,7 +59,7 @@ impl Default for DetectorConfig {
             max_layout_sigmas: 5.0,
             max_layout_rms_fraction: 0.06,
             layout_model_fraction: 0.004,
-            refine_passes: 6,
+            refine_passes: 10,
         }
     }
 }

@@ -59,7 +59,9 @@ impl EdgeLine {
     /// points: the offset's variance σ²/n plus the direction's, σ²/(n spread²), times the lever
     /// arm from the points' mean. The noise is floored at 0.02 px (quantization).
     fn position_variance(&self, p: &Vector2<f64>) -> f64 {
-        let n = self.count.max(1) as f64;
+        // Profiles closer than a pixel share pixels (bilinear samples): count at most one
+        // independent point per pixel of the side they cover (√12 spreads for even spacing).
+        let n = (self.count.max(1) as f64).min(12f64.sqrt() * self.spread + 1.0);
         let sigma2 = self.noise_rms.max(0.02).powi(2);
         let along = (p - self.point).dot(&self.dir);
         sigma2 / n * (1.0 + along * along / self.spread.max(0.5).powi(2))
@@ -132,17 +134,24 @@ fn intersect(
     p.iter().all(|x| x.is_finite()).then_some(p)
 }
 
-/// How far the profiles of one pass reach, and how finely they are sampled.
+/// What the profiles of one pass cover, and how finely they are sampled.
 #[derive(Debug, Clone, Copy)]
 struct Reach {
-    /// Into the square (px).
+    /// The integration window, from `inside` within the square to `outside` beyond the edge
+    /// (px).
     inside: f64,
-    /// Out of it, onto the board (px).
     outside: f64,
+    /// Whether points at the window's inner end count (the first pass, from approximate
+    /// corners).
+    first: bool,
+    /// The light plateau window: from, to (px outside the edge).
+    light: (f64, f64),
     /// Sample spacing (px).
     step: f64,
-    /// The dark level, where the profiles cannot reach the dark plateau (a small, blurred
-    /// square); `None`: from the profiles' inner ends.
+    /// How much of an edge's offset from the window's centre the area shows, 2Φ(r/σ) − 1.
+    gain: f64,
+    /// The dark level, where the window is too short for a dark plateau at its inner end (a
+    /// small, blurred square): the square's interior. `None`: from the window's inner ends.
     dark_level: Option<f64>,
 }
 
@@ -151,50 +160,62 @@ struct Reach {
 ///
 /// Each point comes from an intensity profile across the side, from inside (dark) to outside
 /// (light). The edge's offset is the area under the normalized darkness
-/// `(light − I)/(light − dark)` minus the inner reach: exact for a straight step edge under any
-/// symmetric blur, and for box-integrated pixels (a pixel sum is the exact integral), where a
-/// 50 % crossing by linear interpolation is biased by up to 0.1 px depending on the edge's
-/// sub-pixel phase. The plateau levels are fitted along the side over all its profiles (a
-/// quadratic, for uneven light and for the darkening that a blur brings near the corners), so
-/// that noise in them is not multiplied by the profile length. The spread of a profile is
-/// `√π ∫ d (1 − d)`, the standard deviation for a Gaussian edge. Where the profiles cannot
-/// reach the dark plateau (a small, blurred square), `reach.dark_level` is the dark level.
+/// `(light − I)/(light − dark)` over a window symmetric about the current edge, minus its half
+/// width: exact for a straight step edge under any symmetric blur, whatever the window's width
+/// (what the window cuts off on one side it cuts off on the other), and for box-integrated
+/// pixels (a pixel sum is the exact integral), where a 50 % crossing by linear interpolation is
+/// biased by up to 0.1 px depending on the edge's sub-pixel phase. The light level comes from
+/// beyond the window, where the board is flat; the dark level from the window's inner end, or
+/// from the square's interior when the window is too short for a plateau. Both are fitted
+/// along the side over all its profiles (a quadratic, for uneven light and for the darkening
+/// that a blur brings near the corners), so that noise in them is not multiplied by the
+/// profile length. The spread of a profile is `√π ∫ d (1 − d)`, the standard deviation for a
+/// Gaussian edge.
 fn edge_points(
     img: &GrayImage,
     a: &Vector2<f64>,
     b: &Vector2<f64>,
     normal: &Vector2<f64>,
     reach: Reach,
-    points: &mut Vec<Vector2<f64>>,
-    spreads: &mut Vec<f64>,
+    scratch: &mut Scratch,
 ) {
+    let Scratch {
+        points,
+        spreads,
+        values,
+        bases,
+    } = scratch;
     points.clear();
+    values.clear();
+    bases.clear();
     let along = b - a;
     let len = along.norm();
-    let samples = ((len * 0.6) as usize).clamp(5, 32);
-    let steps = ((reach.inside + reach.outside) / reach.step)
-        .ceil()
-        .max(4.0) as usize;
-    let step = (reach.inside + reach.outside) / steps as f64;
-    // The innermost and outermost quarter of the inner and outer reach: the plateaus.
-    let dark_end = ((reach.inside / 4.0 / step) as usize).max(1);
-    let light_start = steps - ((reach.outside / 4.0 / step) as usize).max(1);
-    let mut profiles: Vec<(f64, Vector2<f64>, Vec<f64>)> = Vec::with_capacity(samples);
+    let samples = ((len * 1.2) as usize).clamp(6, 40);
+    let (r, span) = (reach.inside, reach.inside + reach.outside);
+    let window = ((span / reach.step).ceil().max(4.0)) as usize;
+    let step = span / window as f64;
+    let total = (((reach.light.1 + r) / step).ceil() as usize).max(window);
+    // The innermost quarter of the inner reach; the light window.
+    let dark_end = ((r / 4.0 / step) as usize).max(1);
+    let light_start = (((reach.light.0 + r) / step) as usize).min(total - 1);
+    let stride = total + 1;
     for s in 0..samples {
         // Stay clear of the corners, which blur and thresholding round off.
         let t = 0.2 + 0.6 * (s as f64 + 0.5) / samples as f64;
         let base = a + along * t;
-        let start = base - normal * reach.inside;
-        let profile: Option<Vec<f64>> = (0..=steps)
-            .map(|j| sample(img, &(start + normal * (j as f64 * step))))
-            .collect();
-        if let Some(p) = profile {
-            profiles.push((t - 0.5, base, p));
+        let start = base - normal * r;
+        if sample_line(img, &start, &(normal * step), stride, values) {
+            bases.push((t - 0.5, base));
         }
     }
-    if profiles.len() < 3 {
+    if bases.len() < 3 {
         return;
     }
+    let profiles: Vec<(f64, Vector2<f64>, &[f64])> = bases
+        .iter()
+        .zip(values.chunks_exact(stride))
+        .map(|(&(t, base), p)| (t, base, p))
+        .collect();
     let dark_profiles = level_fit(profiles.iter().map(|(t, _, p)| (*t, mean(&p[..dark_end]))));
     let dark = |t: f64| reach.dark_level.unwrap_or_else(|| dark_profiles(t));
     let light = level_fit(
@@ -208,20 +229,76 @@ fn edge_points(
             continue;
         }
         let d = |v: f64| (lt - v) / (lt - dk);
-        // Trapezoid rule over the profile.
+        // Trapezoid rule over the window.
         let (mut area, mut width) = (0.0, 0.0);
-        for j in 0..steps {
+        for j in 0..window {
             let (d0, d1) = (d(p[j]), d(p[j + 1]));
             area += 0.5 * (d0.clamp(-0.5, 1.5) + d1.clamp(-0.5, 1.5)) * step;
             let (c0, c1) = (d0.clamp(0.0, 1.0), d1.clamp(0.0, 1.0));
             width += 0.5 * (c0 * (1.0 - c0) + c1 * (1.0 - c1)) * step;
         }
-        let o = area - reach.inside;
-        if o > -reach.inside + 0.5 && o < reach.outside - 0.5 {
+        // Within a window narrower than the blur, an edge off its centre by u yields only
+        // u (2Φ(r/σ) − 1): divide that out (the fixed point, u = 0, is unchanged) so that
+        // passes converge as fast as with a wide window.
+        let o = (area - r) / reach.gain;
+        // A point at the window's inner end says the edge is at least that far in: the first
+        // pass, which may start outside a small square, takes it to move the line that way.
+        let innermost = if reach.first { -r - 1.0 } else { 0.5 - r };
+        if o > innermost && o < reach.outside - 0.5 {
             points.push(base + normal * o);
             spreads.push(width * std::f64::consts::PI.sqrt());
         }
     }
+}
+
+/// Buffers reused across sides and passes.
+#[derive(Debug, Default)]
+struct Scratch {
+    /// Edge points of the current side.
+    points: Vec<Vector2<f64>>,
+    /// Edge spreads of the current pass.
+    spreads: Vec<f64>,
+    /// Profile samples, one profile after the other.
+    values: Vec<f64>,
+    /// Each profile's position along the side (t − 0.5) and base point.
+    bases: Vec<(f64, Vector2<f64>)>,
+}
+
+/// Appends `count` bilinear samples at `start + j step` to `out`; `false` (and nothing
+/// appended) when the segment leaves the image.
+fn sample_line(
+    img: &GrayImage,
+    start: &Vector2<f64>,
+    step: &Vector2<f64>,
+    count: usize,
+    out: &mut Vec<f64>,
+) -> bool {
+    let end = start + step * (count.saturating_sub(1)) as f64;
+    let (w, h) = (img.width() as usize, img.height() as usize);
+    let (wf, hf) = (w as f64 - 1.0, h as f64 - 1.0);
+    let inside = |p: &Vector2<f64>| p.x >= 0.0 && p.y >= 0.0 && p.x <= wf && p.y <= hf;
+    if !(inside(start) && inside(&end)) || w < 2 || h < 2 {
+        return false;
+    }
+    let raw = img.as_raw();
+    for j in 0..count {
+        let p = start + step * j as f64;
+        // The segment is inside the image (both ends are), so the coordinates are >= 0:
+        // truncation is the floor. The last row and column clamp to stay in range.
+        let (x0, y0) = ((p.x as usize).min(w - 2), (p.y as usize).min(h - 2));
+        let (fx, fy) = (p.x - x0 as f64, p.y - y0 as f64);
+        let i = y0 * w + x0;
+        let (a, b, c, d) = (
+            f64::from(raw[i]),
+            f64::from(raw[i + 1]),
+            f64::from(raw[i + w]),
+            f64::from(raw[i + w + 1]),
+        );
+        let top = a + (b - a) * fx;
+        let bottom = c + (d - c) * fx;
+        out.push(top + (bottom - top) * fy);
+    }
+    true
 }
 
 /// Mean intensity over the middle of a quadrilateral (bilinear parameters 0.3-0.7).
@@ -241,6 +318,22 @@ fn interior_level(img: &GrayImage, c: &[Vector2<f64>; 4]) -> Option<f64> {
         }
     }
     (n > 0).then(|| sum / f64::from(n))
+}
+
+/// The standard normal distribution function (Abramowitz and Stegun 7.1.26, error < 1.5e-7).
+fn normal_cdf(x: f64) -> f64 {
+    let z = x.abs() / std::f64::consts::SQRT_2;
+    let t = 1.0 / (1.0 + 0.327_591_1 * z);
+    let poly = t
+        * (0.254_829_592
+            + t * (-0.284_496_736
+                + t * (1.421_413_741 + t * (-1.453_152_027 + t * 1.061_405_429))));
+    let erf = 1.0 - poly * (-z * z).exp();
+    if x >= 0.0 {
+        0.5 * (1.0 + erf)
+    } else {
+        0.5 * (1.0 - erf)
+    }
 }
 
 fn mean(v: &[f64]) -> f64 {
@@ -278,8 +371,8 @@ fn side_line(pts: &[Vector2<f64>], outward: &Vector2<f64>) -> Option<EdgeLine> {
     let normal = Vector2::new(-dir.y, dir.x);
     let residuals: Vec<f64> = pts.iter().map(|p| (p - point).dot(&normal).abs()).collect();
     let mut sorted = residuals.clone();
-    sorted.sort_by(f64::total_cmp);
-    let mad = sorted[sorted.len() / 2];
+    let mid = sorted.len() / 2;
+    let mad = *sorted.select_nth_unstable_by(mid, f64::total_cmp).1;
     let keep: Vec<Vector2<f64>> = pts
         .iter()
         .zip(&residuals)
@@ -326,19 +419,149 @@ fn side_line(pts: &[Vector2<f64>], outward: &Vector2<f64>) -> Option<EdgeLine> {
     })
 }
 
-fn median(mut v: Vec<f64>) -> Option<f64> {
+fn median(v: &mut Vec<f64>) -> Option<f64> {
     v.retain(|x| x.is_finite());
     if v.is_empty() {
         return None;
     }
-    v.sort_by(f64::total_cmp);
-    Some(v[v.len() / 2])
+    let mid = v.len() / 2;
+    Some(*v.select_nth_unstable_by(mid, f64::total_cmp).1)
+}
+
+/// How a pass places its profiles.
+#[derive(Debug, Clone, Copy, PartialEq)]
+enum Mode {
+    /// From approximate corners: the window reaches far out onto the board (where there is
+    /// room) and holds the light plateau at its outer end; robust, slightly biased (a window
+    /// cut short inside leaves out part of the blurred transition there).
+    Converge { first: bool },
+    /// From converged corners: a window symmetric about the edge, with the light plateau
+    /// beyond it; what it cuts off inside it cuts off outside, so no bias from its width.
+    Polish,
+}
+
+/// What one pass found.
+struct Pass {
+    corners: [Vector2<f64>; 4],
+    lines: [EdgeLine; 4],
+    /// The median edge spread of its profiles.
+    spread: Option<f64>,
+}
+
+/// One pass: the four edge lines from `corners`, their intersections and the edge spread.
+fn refine_pass(
+    img: &GrayImage,
+    corners: &[Vector2<f64>; 4],
+    blur: f64,
+    initial_error_px: f64,
+    mode: Mode,
+    scratch: &mut Scratch,
+) -> Option<Pass> {
+    let centre = corners.iter().sum::<Vector2<f64>>() / 4.0;
+    let shortest = (0..4)
+        .map(|k| (corners[(k + 1) % 4] - corners[k]).norm())
+        .fold(f64::INFINITY, f64::min);
+    if shortest.is_nan() || shortest < 2.5 {
+        return None;
+    }
+    let normals: [Vector2<f64>; 4] = std::array::from_fn(|k| {
+        let (a, b) = (corners[k], corners[(k + 1) % 4]);
+        let dir = (b - a) / (b - a).norm().max(1e-12);
+        let normal = Vector2::new(-dir.y, dir.x);
+        if normal.dot(&((a + b) * 0.5 - centre)) < 0.0 {
+            -normal
+        } else {
+            normal
+        }
+    });
+    // Wide enough to hold the edge's whole transition (3.5 spreads) and, on the first pass, the
+    // initial error. Inside, never beyond the middle of the square, and near an acute corner
+    // only so deep that the outermost profiles stay 1.5 spreads from the adjacent side; one
+    // depth for all four sides, so that what a nonlinear response makes of the cut-off tails
+    // is the same on all of them (the layout test removes it). Outside, up to 0.9 side.
+    let wanted = match mode {
+        Mode::Converge { first: true } => initial_error_px + 3.5 * blur + 0.5,
+        _ => 3.5 * blur + 1.0,
+    };
+    let mut inside = wanted.min(0.45 * shortest);
+    for k in 0..4 {
+        let (a, b) = (corners[k], corners[(k + 1) % 4]);
+        for (base, q, m) in [
+            (a + (b - a) * 0.2, a, -normals[(k + 3) % 4]),
+            (a + (b - a) * 0.8, b, -normals[(k + 1) % 4]),
+        ] {
+            let (depth, rate) = ((base - q).dot(&m), (-normals[k]).dot(&m));
+            if rate < 0.0 {
+                inside = inside.min((depth - 1.5 * blur) / -rate);
+            }
+        }
+    }
+    let inside = inside.max(1.5);
+    let reach = match mode {
+        Mode::Converge { first } => {
+            let outside = wanted.clamp(2.0, (0.9 * shortest).max(2.0));
+            Reach {
+                inside,
+                outside,
+                first,
+                light: (0.75 * outside, outside),
+                step: if first { 0.5 } else { 0.25 },
+                gain: 1.0,
+                dark_level: None,
+            }
+        }
+        Mode::Polish => {
+            // The light plateau from 2.5 spreads beyond the edge (or the window's end) over one
+            // spread, at least a pixel, no further than 0.9 side onto the board.
+            let from = inside.max(2.5 * blur).min(0.9 * shortest - 1.0).max(inside);
+            Reach {
+                inside,
+                outside: inside,
+                first: false,
+                light: (from, from + blur.max(1.0)),
+                step: 0.5,
+                // Within a window narrower than the blur, an edge off its centre by u yields
+                // only u (2Φ(r/σ) − 1): divided out (the fixed point, u = 0, is unchanged) so
+                // that passes converge as fast as with a wide window.
+                gain: (2.0 * normal_cdf(inside / blur) - 1.0).clamp(0.3, 1.0),
+                dark_level: None,
+            }
+        }
+    };
+    // Without room for a dark plateau (2 spreads past the edge), the interior gives it.
+    let reach = Reach {
+        dark_level: if inside < 2.0 * blur + 0.5 {
+            interior_level(img, corners)
+        } else {
+            None
+        },
+        ..reach
+    };
+    scratch.spreads.clear();
+    let mut fitted = Vec::with_capacity(4);
+    for (k, normal) in normals.iter().enumerate() {
+        let (a, b) = (corners[k], corners[(k + 1) % 4]);
+        edge_points(img, &a, &b, normal, reach, scratch);
+        fitted.push(side_line(&scratch.points, normal)?);
+    }
+    let fitted: [EdgeLine; 4] = [fitted[0], fitted[1], fitted[2], fitted[3]];
+    let mut refined = *corners;
+    for (k, corner) in refined.iter_mut().enumerate() {
+        let (prev, next) = (&fitted[(k + 3) % 4], &fitted[k]);
+        *corner = intersect(&prev.point, &prev.dir, &next.point, &next.dir)?;
+    }
+    Some(Pass {
+        corners: refined,
+        lines: fitted,
+        spread: median(&mut scratch.spreads),
+    })
 }
 
 /// Refines the corners (in image-clockwise order) of one dark square from approximate ones,
-/// `initial_error_px` being about how far those may be off. Passes repeat until the corners
-/// move less than 0.005 px, at most `max_passes` times. `None` when a side has too few usable
-/// edge points or the corners wander implausibly far.
+/// `initial_error_px` being about how far those may be off: passes in [`Mode::Converge`] until
+/// the corners move less than 0.02 px, then in [`Mode::Polish`] until they move less than
+/// 0.005 px, at most `max_passes` in all (the polish passes are skipped if they fail). `None`
+/// when a side has too few usable edge points or the corners wander implausibly far.
 pub(crate) fn refine_square(
     img: &GrayImage,
     approx: &[Vector2<f64>; 4],
@@ -348,102 +571,66 @@ pub(crate) fn refine_square(
     let mut corners = *approx;
     let mut blur = 1.0f64;
     let mut lines: Option<[EdgeLine; 4]> = None;
-    let (mut points, mut spreads) = (Vec::with_capacity(32), Vec::with_capacity(128));
-    let limit = 2.0 * initial_error_px + 2.0;
-    for pass in 0..max_passes.max(2) {
-        let centre = corners.iter().sum::<Vector2<f64>>() / 4.0;
+    let mut scratch = Scratch::default();
+    let limit = 3.0 * initial_error_px + 3.0;
+    let max_passes = max_passes.max(3);
+    let (mut converged, mut polished): (Option<RefinedSquare>, Option<RefinedSquare>) =
+        (None, None);
+    for pass in 0..max_passes {
+        let mode = match &converged {
+            None => Mode::Converge { first: pass == 0 },
+            Some(_) => Mode::Polish,
+        };
+        let Some(Pass {
+            corners: refined,
+            lines: fitted,
+            spread,
+        }) = refine_pass(img, &corners, blur, initial_error_px, mode, &mut scratch)
+        else {
+            // A polish that fails leaves the converged corners.
+            return polished.or(converged);
+        };
         let shortest = (0..4)
             .map(|k| (corners[(k + 1) % 4] - corners[k]).norm())
             .fold(f64::INFINITY, f64::min);
-        if shortest.is_nan() || shortest < 2.5 {
-            return None;
-        }
-        // Far enough across the edge to hold its whole transition (3.5 spreads) and, on the
-        // first pass, the initial error; never beyond the middle of the square inside, nor
-        // more than a side's length onto the board outside.
-        let wanted = if pass == 0 {
-            initial_error_px + 3.5 * blur + 0.5
-        } else {
-            3.5 * blur + 1.0
-        };
-        let reach = Reach {
-            inside: wanted.clamp(1.5, (0.45 * shortest).max(1.5)),
-            outside: wanted.clamp(2.0, (0.9 * shortest).max(2.0)),
-            step: if pass == 0 { 0.5 } else { 0.25 },
-            dark_level: None,
-        };
-        spreads.clear();
-        let normals: [Vector2<f64>; 4] = std::array::from_fn(|k| {
-            let (a, b) = (corners[k], corners[(k + 1) % 4]);
-            let dir = (b - a) / (b - a).norm().max(1e-12);
-            let normal = Vector2::new(-dir.y, dir.x);
-            if normal.dot(&((a + b) * 0.5 - centre)) < 0.0 {
-                -normal
-            } else {
-                normal
-            }
-        });
-        let interior = interior_level(img, &corners);
-        let mut fitted = Vec::with_capacity(4);
-        for k in 0..4 {
-            let (a, b) = (corners[k], corners[(k + 1) % 4]);
-            let normal = normals[k];
-            // Profiles near an acute corner would leave the square through the adjacent side:
-            // reach in only so far that the inner plateau stays 1.5 spreads inside.
-            let margin = 1.5 * blur;
-            let mut inside = reach.inside;
-            for (base, q, m) in [
-                (a + (b - a) * 0.2, a, -normals[(k + 3) % 4]),
-                (a + (b - a) * 0.8, b, -normals[(k + 1) % 4]),
-            ] {
-                let (depth, rate) = ((base - q).dot(&m), (-normal).dot(&m));
-                if rate < 0.0 {
-                    inside = inside.min((depth - margin) / -rate);
-                }
-            }
-            let inside = inside.max(1.5);
-            // Without room for a plateau (2 spreads past the edge), the interior gives it.
-            let dark = (inside < 2.0 * blur + 0.5).then_some(interior).flatten();
-            let side_reach = Reach {
-                inside,
-                dark_level: dark,
-                ..reach
-            };
-            edge_points(img, &a, &b, &normal, side_reach, &mut points, &mut spreads);
-            fitted.push(side_line(&points, &normal)?);
-        }
-        let fitted: [EdgeLine; 4] = [fitted[0], fitted[1], fitted[2], fitted[3]];
-        let mut refined = corners;
-        for (k, corner) in refined.iter_mut().enumerate() {
-            let (prev, next) = (&fitted[(k + 3) % 4], &fitted[k]);
-            *corner = intersect(&prev.point, &prev.dir, &next.point, &next.dir)?;
-        }
         let from_start = refined
             .iter()
             .zip(approx)
             .map(|(a, b)| (a - b).norm())
             .fold(0.0, f64::max);
-        if from_start.is_nan() || from_start > limit.max(0.5 * shortest) {
-            return None;
+        if from_start.is_nan() || from_start > limit.max(0.7 * shortest) {
+            return polished.or(converged);
         }
         let moved = refined
             .iter()
             .zip(&corners)
             .map(|(a, b)| (a - b).norm())
             .fold(0.0, f64::max);
-        if let Some(b) = median(spreads.clone()) {
+        if let Some(b) = spread {
             blur = b.clamp(0.3, 4.0);
         }
         corners = refined;
         lines = Some(fitted);
-        if pass >= 1 && moved < 0.005 {
-            break;
+        let done = RefinedSquare {
+            corners,
+            lines: fitted,
+            blur_px: blur,
+        };
+        match mode {
+            Mode::Converge { .. } if (pass >= 1 && moved < 0.02) || pass + 2 >= max_passes => {
+                converged = Some(done);
+            }
+            Mode::Converge { .. } => {}
+            Mode::Polish if moved < 0.005 => return Some(done),
+            Mode::Polish => polished = Some(done),
         }
     }
-    Some(RefinedSquare {
-        corners,
-        lines: lines?,
-        blur_px: blur,
+    polished.or(converged).or_else(|| {
+        Some(RefinedSquare {
+            corners,
+            lines: lines?,
+            blur_px: blur,
+        })
     })
 }
 

@@ -143,6 +143,9 @@ fn try_set(
     })
 }
 
+/// Corner model error under blur, in units of σ²/side (σ: the edge spread).
+const BLUR_MODEL_ERROR: f64 = 0.5;
+
 /// The verdict on four refined squares.
 #[derive(Debug, Clone, PartialEq)]
 pub(crate) struct Verified {
@@ -232,8 +235,15 @@ pub(crate) fn verify(
         .map(|s| super::candidates::polygon_area(&s.corners).sqrt())
         .sum::<f64>()
         / 4.0;
-    // 32 coordinates, 12 parameters: the residual keeps 20/32 of the variance.
-    let expected = ((20.0 / 32.0) * variance + (limits.model_fraction * side).powi(2)).sqrt();
+    // 32 coordinates, 12 parameters: the residual keeps 20/32 of the variance. Beyond the
+    // noise, a model error: a fraction of the side, and what a blur does near the corners,
+    // where it couples adjacent edges over about σ²/side (the edge points stop short of the
+    // corners, but not by much on small squares).
+    let blur = squares.iter().map(|s| s.blur_px).sum::<f64>() / 4.0;
+    let expected = ((20.0 / 32.0) * variance
+        + (limits.model_fraction * side).powi(2)
+        + (BLUR_MODEL_ERROR * blur * blur / side).powi(2))
+    .sqrt();
     let mut out_corners = [[Vector2::zeros(); 4]; 4];
     let mut centres = [Vector2::zeros(); 4];
     for s in 0..4 {
