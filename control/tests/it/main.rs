@@ -9,6 +9,8 @@ mod reference_numeric;
 mod reference_visp;
 mod servo_loop;
 mod vision;
+mod vision_broad;
+mod vision_regressions;
 
 use nalgebra::{
     DMatrix, DVector, Isometry3, Matrix3, Matrix4, Rotation3, Translation3, UnitQuaternion,
