@@ -11,6 +11,7 @@ mod servo_loop;
 mod vision;
 mod vision_broad;
 mod vision_regressions;
+mod vision_tracker;
 
 use nalgebra::{
     DMatrix, DVector, Isometry3, Matrix3, Matrix4, Rotation3, Translation3, UnitQuaternion,
