@@ -42,6 +42,10 @@ pub(crate) struct Candidates {
     /// Square-like outlines below the smallest size (but at least 2.5 px of side), found at
     /// full resolution only.
     pub too_small: Vec<Quad>,
+    /// At coarse scales, the bounding boxes (full-resolution x0, y0, x1, y1) of dark regions
+    /// small enough (at most 12 pixels of this scale) that a finer scale should look at them:
+    /// with the quads of fewer than 24 px of side, what decides a search at full resolution.
+    pub small_regions: Vec<[f64; 4]>,
 }
 
 /// Halves an image by averaging 2x2 blocks.
@@ -325,8 +329,10 @@ pub(crate) fn find_quads(
     let mut out = Candidates::default();
     // Below this many pixels of side at this scale, a finer scale has to judge.
     let judge_side = if scale > 1.0 { 4.0 } else { 2.0 };
+    let to_full =
+        |p: Vector2<f64>| (p + Vector2::new(0.5, 0.5)) * scale - Vector2::new(0.5, 0.5) + origin;
     for contour in find_contours::<i32>(binary) {
-        if contour.border_type != BorderType::Outer || contour.points.len() < 4 {
+        if contour.border_type != BorderType::Outer {
             continue;
         }
         let pts = &contour.points;
@@ -335,7 +341,15 @@ pub(crate) fn find_quads(
             (x0, y0, x1, y1) = (x0.min(p.x), y0.min(p.y), x1.max(p.x), y1.max(p.y));
         }
         let (bw, bh) = (f64::from(x1 - x0), f64::from(y1 - y0));
-        if bw.min(bh) < judge_side - 1.0 {
+        let touches = x0 <= 0 || y0 <= 0 || x1 >= w - 1 || y1 >= h - 1;
+        if scale > 1.0 && bw.max(bh) <= 12.0 && !touches {
+            let (lo, hi) = (
+                to_full(Vector2::new(f64::from(x0), f64::from(y0))),
+                to_full(Vector2::new(f64::from(x1), f64::from(y1))),
+            );
+            out.small_regions.push([lo.x, lo.y, hi.x, hi.y]);
+        }
+        if pts.len() < 4 || bw.min(bh) < judge_side - 1.0 {
             continue;
         }
         let perimeter = arc_length(pts, true);
@@ -371,9 +385,6 @@ pub(crate) fn find_quads(
         }
         let level_corners =
             fitted_corners(pts, idx).unwrap_or_else(|| vertices.map(|p| to_f64(&p)));
-        let to_full = |p: Vector2<f64>| {
-            (p + Vector2::new(0.5, 0.5)) * scale - Vector2::new(0.5, 0.5) + origin
-        };
         let corners = order_by_angle(level_corners.map(to_full));
         if !is_convex(&corners) {
             continue;
@@ -385,7 +396,6 @@ pub(crate) fn find_quads(
         if hi.is_nan() || hi > 6.0 * lo {
             continue;
         }
-        let touches = x0 <= 0 || y0 <= 0 || x1 >= w - 1 || y1 >= h - 1;
         if touches {
             out.at_border += 1;
             continue;

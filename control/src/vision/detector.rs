@@ -24,7 +24,7 @@ use image::GrayImage;
 use nalgebra::Vector2;
 
 use super::candidates::{self, Candidates, binarize_local, binarize_otsu, downsample2};
-use super::edges::{RefinedSquare, refine_square};
+use super::edges::{RefinedSquare, polish_square, refine_square};
 use super::layout::{self, VerifyLimits};
 use super::marker::MarkerModel;
 
@@ -311,17 +311,83 @@ pub(crate) fn search(
     }
     pyramid.push((level_scale, level));
     pyramid.reverse();
+    // What the last coarse scale saw of squares too small for it: how many, and where.
+    let mut small: Option<(usize, [f64; 4])> = None;
     for (scale, image) in &pyramid {
         if !wanted.contains(scale) {
             continue;
         }
+        // Full resolution after a coarser scale: only around what that scale saw too small
+        // (a blank frame or big squares gain nothing from it, and it costs 10 times as much).
+        let (image, origin) = match (*scale, small) {
+            (1, Some((count, _))) if count < 4 => break,
+            (1, Some((_, [x0, y0, x1, y1]))) => {
+                let margin = 16.0;
+                let sub = Region::clipped(
+                    x0 - margin - origin.x,
+                    y0 - margin - origin.y,
+                    x1 + margin + 1.0 - origin.x,
+                    y1 + margin + 1.0 - origin.y,
+                    image.width(),
+                    image.height(),
+                );
+                if sub.width < 16 || sub.height < 16 {
+                    break;
+                }
+                let cropped =
+                    image::imageops::crop_imm(image.as_ref(), sub.x, sub.y, sub.width, sub.height)
+                        .to_image();
+                let at = origin + Vector2::new(f64::from(sub.x), f64::from(sub.y));
+                (Cow::Owned(cropped), at)
+            }
+            _ => (Cow::Borrowed(image.as_ref()), origin),
+        };
+        if *scale > 1 {
+            small = Some((
+                0,
+                [
+                    f64::INFINITY,
+                    f64::INFINITY,
+                    f64::NEG_INFINITY,
+                    f64::NEG_INFINITY,
+                ],
+            ));
+        }
         for binarize in [binarize_otsu as fn(&GrayImage) -> GrayImage, binarize_local] {
             let found = candidates::find_quads(
-                &binarize(image),
+                &binarize(&image),
                 f64::from(*scale),
                 origin,
                 config.min_square_side_px,
             );
+            if let Some((count, bbox)) = small.as_mut().filter(|_| *scale > 1) {
+                let quads = found
+                    .quads
+                    .iter()
+                    .filter(|q| q.shortest_side < 24.0)
+                    .map(|q| {
+                        let (lo, hi) = q.corners.iter().fold(
+                            (
+                                Vector2::repeat(f64::INFINITY),
+                                Vector2::repeat(f64::NEG_INFINITY),
+                            ),
+                            |(lo, hi), c| (lo.inf(c), hi.sup(c)),
+                        );
+                        [lo.x, lo.y, hi.x, hi.y]
+                    });
+                let mut seen = 0;
+                for r in found.small_regions.iter().copied().chain(quads) {
+                    seen += 1;
+                    *bbox = [
+                        bbox[0].min(r[0]),
+                        bbox[1].min(r[1]),
+                        bbox[2].max(r[2]),
+                        bbox[3].max(r[3]),
+                    ];
+                }
+                // The two thresholds see the same squares: the larger count, not the sum.
+                *count = (*count).max(seen);
+            }
             match attempt(img, marker, config, found) {
                 Ok(detection) => return Ok(detection),
                 // Keep the failure that got furthest; on a tie, the later (finer) one.
@@ -396,11 +462,6 @@ fn attempt(
     let mut failure = NotFound::NoConsistentLayout {
         candidates: quads.len(),
     };
-    let limits = VerifyLimits {
-        sigmas: config.max_layout_sigmas,
-        model_fraction: config.layout_model_fraction,
-        max_fraction: config.max_layout_rms_fraction,
-    };
     for m in &matches {
         let mut refined: Vec<RefinedSquare> = Vec::with_capacity(4);
         for (s, corners) in m.corners.iter().enumerate() {
@@ -416,21 +477,52 @@ fn attempt(
         let Ok(refined) = <[RefinedSquare; 4]>::try_from(refined) else {
             continue;
         };
-        let Some(v) = layout::verify(marker, &refined, limits) else {
-            continue;
-        };
-        if !v.consistent {
-            continue;
+        if let Some(found) = verified(marker, config, &refined) {
+            return Ok(found);
         }
-        let blur_px = refined.iter().map(|r| r.blur_px).sum::<f64>() / 4.0;
-        return Ok(MarkerDetection {
-            points: v.centres,
-            corners: v.corners,
-            layout_rms_px: v.rms_px,
-            corner_sigma_px: v.corner_sigma_px,
-            edge_offset_px: v.edge_offset_px,
-            blur_px,
-        });
     }
     Err(failure)
+}
+
+/// The detection from four refined squares, if they pass the layout test.
+fn verified(
+    marker: &MarkerModel,
+    config: &DetectorConfig,
+    refined: &[RefinedSquare; 4],
+) -> Option<MarkerDetection> {
+    let limits = VerifyLimits {
+        sigmas: config.max_layout_sigmas,
+        model_fraction: config.layout_model_fraction,
+        max_fraction: config.max_layout_rms_fraction,
+    };
+    let v = layout::verify(marker, refined, limits)?;
+    v.consistent.then(|| MarkerDetection {
+        points: v.centres,
+        corners: v.corners,
+        layout_rms_px: v.rms_px,
+        corner_sigma_px: v.corner_sigma_px,
+        edge_offset_px: v.edge_offset_px,
+        blur_px: refined.iter().map(|r| r.blur_px).sum::<f64>() / 4.0,
+    })
+}
+
+/// Refines squares whose corners are predicted (marker order, corners in marker order), as a
+/// tracker does from the last frame, without a candidate search: from a prediction within a
+/// few pixels, the refinement reaches the fixed point a whole-frame detection reaches.
+pub(crate) fn refine_prediction(
+    img: &GrayImage,
+    marker: &MarkerModel,
+    config: &DetectorConfig,
+    corners: &[[Vector2<f64>; 4]; 4],
+    blur_px: f64,
+) -> Option<MarkerDetection> {
+    let mut refined = Vec::with_capacity(4);
+    for c in corners {
+        refined.push(polish_square(img, c, blur_px, config.refine_passes)?);
+    }
+    verified(
+        marker,
+        config,
+        &<[RefinedSquare; 4]>::try_from(refined).ok()?,
+    )
 }

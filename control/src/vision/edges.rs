@@ -76,9 +76,22 @@ pub(crate) struct RefinedSquare {
     pub lines: [EdgeLine; 4],
     /// Edge spread (px): the standard deviation of a Gaussian blur, pixel area included.
     pub blur_px: f64,
+    /// Mean dark and light levels of the square's edge profiles (grey levels).
+    pub levels: (f64, f64),
 }
 
 impl RefinedSquare {
+    /// `(light − dark) / light`: the same for every square of the marker (one ink, one
+    /// board) under any multiplicative lighting and power-law response; a grey patch has less.
+    pub fn contrast(&self) -> f64 {
+        let (dark, light) = self.levels;
+        if light > 0.0 {
+            ((light - dark) / light).clamp(0.0, 1.0)
+        } else {
+            0.0
+        }
+    }
+
     /// Variance (px², summed over x and y) of corner `k`, propagated from its two lines.
     pub fn corner_variance(&self, k: usize) -> f64 {
         let (a, b) = (&self.lines[(k + 3) % 4], &self.lines[k]);
@@ -184,6 +197,7 @@ fn edge_points(
         spreads,
         values,
         bases,
+        levels,
     } = scratch;
     points.clear();
     values.clear();
@@ -228,6 +242,9 @@ fn edge_points(
         if lt - dk < 8.0 {
             continue;
         }
+        levels.0 += dk;
+        levels.1 += lt;
+        levels.2 += 1;
         let d = |v: f64| (lt - v) / (lt - dk);
         // Trapezoid rule over the window.
         let (mut area, mut width) = (0.0, 0.0);
@@ -262,6 +279,8 @@ struct Scratch {
     values: Vec<f64>,
     /// Each profile's position along the side (t − 0.5) and base point.
     bases: Vec<(f64, Vector2<f64>)>,
+    /// Sums of the dark and light levels of the profiles used this pass, and their count.
+    levels: (f64, f64, usize),
 }
 
 /// Appends `count` bilinear samples at `start + j step` to `out`; `false` (and nothing
@@ -446,6 +465,8 @@ struct Pass {
     lines: [EdgeLine; 4],
     /// The median edge spread of its profiles.
     spread: Option<f64>,
+    /// Mean dark and light levels of its profiles.
+    levels: (f64, f64),
 }
 
 /// One pass: the four edge lines from `corners`, their intersections and the edge spread.
@@ -505,7 +526,7 @@ fn refine_pass(
                 outside,
                 first,
                 light: (0.75 * outside, outside),
-                step: if first { 0.5 } else { 0.25 },
+                step: 0.5,
                 gain: 1.0,
                 dark_level: None,
             }
@@ -538,6 +559,7 @@ fn refine_pass(
         ..reach
     };
     scratch.spreads.clear();
+    scratch.levels = (0.0, 0.0, 0);
     let mut fitted = Vec::with_capacity(4);
     for (k, normal) in normals.iter().enumerate() {
         let (a, b) = (corners[k], corners[(k + 1) % 4]);
@@ -554,6 +576,11 @@ fn refine_pass(
         corners: refined,
         lines: fitted,
         spread: median(&mut scratch.spreads),
+        levels: {
+            let (dark, light, n) = scratch.levels;
+            let n = n.max(1) as f64;
+            (dark / n, light / n)
+        },
     })
 }
 
@@ -568,23 +595,53 @@ pub(crate) fn refine_square(
     initial_error_px: f64,
     max_passes: usize,
 ) -> Option<RefinedSquare> {
+    refine(img, approx, initial_error_px, max_passes, None)
+}
+
+/// Refines corners already within about 3 px of the edges (a tracked square, the last
+/// frame's edge spread `blur_px`): polish passes only, at most `max_passes`, until the corners
+/// move less than 0.005 px.
+pub(crate) fn polish_square(
+    img: &GrayImage,
+    approx: &[Vector2<f64>; 4],
+    blur_px: f64,
+    max_passes: usize,
+) -> Option<RefinedSquare> {
+    let blur = if blur_px.is_finite() {
+        blur_px.clamp(0.3, 4.0)
+    } else {
+        1.0
+    };
+    refine(img, approx, 1.5, max_passes, Some(blur))
+}
+
+/// Converge (unless `polish_from`, the edge spread to start polishing with), then polish.
+fn refine(
+    img: &GrayImage,
+    approx: &[Vector2<f64>; 4],
+    initial_error_px: f64,
+    max_passes: usize,
+    polish_from: Option<f64>,
+) -> Option<RefinedSquare> {
     let mut corners = *approx;
-    let mut blur = 1.0f64;
+    let mut blur = polish_from.unwrap_or(1.0);
     let mut lines: Option<[EdgeLine; 4]> = None;
+    let mut last_levels = (0.0, 0.0);
     let mut scratch = Scratch::default();
     let limit = 3.0 * initial_error_px + 3.0;
     let max_passes = max_passes.max(3);
     let (mut converged, mut polished): (Option<RefinedSquare>, Option<RefinedSquare>) =
         (None, None);
     for pass in 0..max_passes {
-        let mode = match &converged {
-            None => Mode::Converge { first: pass == 0 },
-            Some(_) => Mode::Polish,
+        let mode = match (&converged, polish_from) {
+            (None, None) => Mode::Converge { first: pass == 0 },
+            _ => Mode::Polish,
         };
         let Some(Pass {
             corners: refined,
             lines: fitted,
             spread,
+            levels,
         }) = refine_pass(img, &corners, blur, initial_error_px, mode, &mut scratch)
         else {
             // A polish that fails leaves the converged corners.
@@ -615,7 +672,9 @@ pub(crate) fn refine_square(
             corners,
             lines: fitted,
             blur_px: blur,
+            levels,
         };
+        last_levels = levels;
         match mode {
             Mode::Converge { .. } if (pass >= 1 && moved < 0.02) || pass + 2 >= max_passes => {
                 converged = Some(done);
@@ -630,6 +689,7 @@ pub(crate) fn refine_square(
             corners,
             lines: lines?,
             blur_px: blur,
+            levels: last_levels,
         })
     })
 }

@@ -146,6 +146,15 @@ fn try_set(
 /// Corner model error under blur, in units of σ²/side (σ: the edge spread).
 const BLUR_MODEL_ERROR: f64 = 0.5;
 
+/// Smallest contrast `(light − dark) / light` of a square over the largest of the four (on
+/// the broad sets: at least 0.96 for the marker, at most 0.37 for a grey patch over a square).
+const MIN_CONTRAST_RATIO: f64 = 0.7;
+
+/// Largest difference of a square's edge offset from the four's mean, in units of
+/// 0.5 px + 0.05 side (on the broad sets: at most 0.15 for the marker, at least 0.86 for a
+/// moved square and 1.7 for a disc over one).
+const MAX_OFFSET_SPREAD: f64 = 0.5;
+
 /// The verdict on four refined squares.
 #[derive(Debug, Clone, PartialEq)]
 pub(crate) struct Verified {
@@ -160,7 +169,7 @@ pub(crate) struct Verified {
     /// The mean of the squares' edge offsets found in the refined edges and removed (px,
     /// positive when the squares were found too large).
     pub edge_offset_px: f64,
-    /// Whether the residual is within the limits.
+    /// Whether the residual is within the limits and the squares agree with each other.
     pub consistent: bool,
 }
 
@@ -250,9 +259,21 @@ pub(crate) fn verify(
         out_corners[s] = std::array::from_fn(|k| corners[4 * s + k]);
         centres[s] = diagonal_intersection(&out_corners[s])?;
     }
+    // The squares are one ink on one board: their contrasts agree, and so do their edge
+    // offsets (one blur, one response); a grey patch the size of a square, a disc, a square
+    // of another size does not.
+    let contrasts = squares.iter().map(RefinedSquare::contrast);
+    let (lo, hi) = contrasts.fold((f64::INFINITY, 0.0f64), |(l, h), c| (l.min(c), h.max(c)));
+    let mean_offset = offsets.iter().sum::<f64>() / 4.0;
+    let offsets_agree = offsets.iter().zip(squares).all(|(b, s)| {
+        let side = super::candidates::polygon_area(&s.corners).sqrt();
+        (b - mean_offset).abs() <= MAX_OFFSET_SPREAD * (0.5 + 0.05 * side)
+    });
     let consistent = rms_px.is_finite()
         && rms_px <= limits.sigmas * expected
-        && rms_px <= limits.max_fraction * side;
+        && rms_px <= limits.max_fraction * side
+        && lo >= MIN_CONTRAST_RATIO * hi
+        && offsets_agree;
     Some(Verified {
         corners: out_corners,
         centres,

@@ -1,14 +1,23 @@
-//! Tracking the marker from frame to frame: search a region of interest around where it should
-//! be first, the whole frame only when that fails.
+//! Tracking the marker from frame to frame: look where it should be first, the whole frame only
+//! when that fails.
 //!
-//! The region is the bounding box of the squares' corners where they are expected (the previous
-//! detection moved by the last frame-to-frame displacement, or the four points the servo loop
-//! predicts with [`MarkerTracker::set_prediction`]), grown by a margin: a fraction of the
-//! marker's image size, at least [`TrackerConfig::min_margin_px`], plus the last displacement
-//! again, and more for each frame the marker was missed. Candidates are searched in the crop
-//! (at the scale the expected square size allows) and refined on the full image, so a detection
-//! from the region is the one [`detect`] would give on the whole frame (to within the 0.005 px
-//! refinement tolerance).
+//! The squares' corners are expected where the previous detection was, moved by the last
+//! frame-to-frame displacement, or where the four points the servo loop predicts with
+//! [`MarkerTracker::set_prediction`] put them. Three searches, in turn, until one finds the
+//! marker (each checked by the same layout test as [`detect`]):
+//!
+//! 1. [`Search::Prediction`]: when the expected corners are within about 3 px (the last
+//!    displacement was small, or the loop predicted), the edges are refined from them directly,
+//!    with no candidate search at all;
+//! 2. [`Search::Region`]: candidates are searched in a region of interest, the bounding box of
+//!    the expected corners grown by a margin (a fraction of the marker's image size, at least
+//!    [`TrackerConfig::min_margin_px`], plus the last displacement again, and more for each
+//!    frame the marker was missed), at the scale the expected square size allows;
+//! 3. [`Search::FullFrameAfterRegion`]: the whole frame, as [`detect`].
+//!
+//! Refinement always runs on the full image and to the same fixed point, so whichever search
+//! found it, a detection is the one [`detect`] gives on the whole frame (to within the
+//! refinement tolerance, about 0.005 px).
 //!
 //! # Example
 //!
@@ -42,6 +51,9 @@ pub struct TrackerConfig {
     /// Above this fraction of the frame's area, the region is not worth cropping and the whole
     /// frame is searched at once (default: 0.6).
     pub max_region_fraction: f64,
+    /// Whether to refine the expected corners directly first ([`Search::Prediction`]) when they
+    /// are expected within 3 px (default: true).
+    pub refine_expected_corners: bool,
 }
 
 impl Default for TrackerConfig {
@@ -51,6 +63,7 @@ impl Default for TrackerConfig {
             min_margin_px: 16.0,
             max_missed_frames: 5,
             max_region_fraction: 0.6,
+            refine_expected_corners: true,
         }
     }
 }
@@ -58,7 +71,10 @@ impl Default for TrackerConfig {
 /// Where the last [`MarkerTracker::track`] looked.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Search {
-    /// The region of interest only, and the marker was found there.
+    /// The expected corners, refined directly (no candidate search), and the marker was found.
+    Prediction,
+    /// The region of interest (after the expected corners failed, if they were tried), and the
+    /// marker was found there.
     Region(Region),
     /// The whole frame, after the region of interest failed.
     FullFrameAfterRegion(Region),
@@ -73,9 +89,12 @@ pub struct MarkerTracker {
     detector: DetectorConfig,
     config: TrackerConfig,
     last: Option<MarkerDetection>,
-    /// Mean displacement of the centres (px) between the last two frames that found the marker,
-    /// when they were consecutive.
-    velocity: Vector2<f64>,
+    /// Mean displacement of the centres (px) between the last two frames, when both found the
+    /// marker.
+    velocity: Option<Vector2<f64>>,
+    /// How much that displacement changed from the one before (px), when the last three frames
+    /// found the marker.
+    velocity_change: Option<f64>,
     missed: u32,
     prediction: Option<[Vector2<f64>; 4]>,
     last_search: Option<Search>,
@@ -106,7 +125,8 @@ impl MarkerTracker {
             detector,
             config,
             last: None,
-            velocity: Vector2::zeros(),
+            velocity: None,
+            velocity_change: None,
             missed: 0,
             prediction: None,
             last_search: None,
@@ -124,7 +144,8 @@ impl MarkerTracker {
     /// Forgets the previous detection and any prediction: the next frame is searched whole.
     pub fn reset(&mut self) {
         self.last = None;
-        self.velocity = Vector2::zeros();
+        self.velocity = None;
+        self.velocity_change = None;
         self.missed = 0;
         self.prediction = None;
     }
@@ -140,23 +161,43 @@ impl MarkerTracker {
         self.last_search
     }
 
-    /// The region the next frame of `width` x `height` would be searched first, and the square
-    /// side expected there (px); `None` when there is nothing to predict from.
-    pub fn next_region(&self, width: u32, height: u32) -> Option<(Region, f64)> {
-        let corners: Vec<Vector2<f64>> = match (&self.prediction, &self.last) {
+    /// Where the next frame's 16 corners are expected (squares and corners in marker order),
+    /// and about how far off that may be (px); `None` when there is nothing to predict from.
+    pub fn expected_corners(&self) -> Option<([[Vector2<f64>; 4]; 4], f64)> {
+        let (corners, error) = match (&self.prediction, &self.last) {
             (Some(p), _) => {
                 let h = homography::fit(&self.marker.centres, p)?;
-                (0..4)
-                    .flat_map(|s| self.marker.square_corners(s))
-                    .map(|m| homography::apply(&h, &m))
-                    .collect()
+                let corners: [[Vector2<f64>; 4]; 4] = std::array::from_fn(|s| {
+                    self.marker
+                        .square_corners(s)
+                        .map(|m| homography::apply(&h, &m))
+                });
+                (corners, 1.5)
             }
-            (None, Some(last)) => last.all_corners().map(|c| c + self.velocity).collect(),
+            // Constant velocity: off by about the last change in velocity, or, not knowing it,
+            // the velocity itself (nothing known: as if still).
+            (None, Some(last)) => {
+                let v = self.velocity.unwrap_or_else(Vector2::zeros);
+                (
+                    last.corners.map(|q| q.map(|c| c + v)),
+                    1.0 + self.velocity_change.unwrap_or(v.norm()),
+                )
+            }
             (None, None) => return None,
         };
-        if !corners.iter().all(finite) {
-            return None;
-        }
+        corners
+            .iter()
+            .flatten()
+            .all(finite)
+            .then_some((corners, error))
+    }
+
+    /// The region the next frame of `width` x `height` would be searched in, if its expected
+    /// corners fail, and the square side expected there (px); `None` when there is nothing to
+    /// predict from.
+    pub fn next_region(&self, width: u32, height: u32) -> Option<(Region, f64)> {
+        let (expected, _) = self.expected_corners()?;
+        let corners: Vec<Vector2<f64>> = expected.iter().flatten().copied().collect();
         let (mut lo, mut hi) = (corners[0], corners[0]);
         for c in &corners {
             lo = lo.inf(c);
@@ -171,7 +212,7 @@ impl MarkerTracker {
             .fold(f64::INFINITY, f64::min);
         let margin = (self.config.margin_fraction * size).max(self.config.min_margin_px)
             * f64::from(1 + self.missed)
-            + self.velocity.norm();
+            + self.velocity.map_or(0.0, |v| v.norm());
         let region = Region::clipped(
             lo.x - margin,
             lo.y - margin,
@@ -183,11 +224,25 @@ impl MarkerTracker {
         (side.is_finite() && region.area() > 0).then_some((region, side))
     }
 
-    /// Finds the marker in the next frame: in the region of interest first, then in the whole
-    /// frame. Never panics, whatever the image.
+    /// Finds the marker in the next frame: from the expected corners, in the region of
+    /// interest, then in the whole frame. Never panics, whatever the image.
     pub fn track(&mut self, img: &GrayImage) -> Result<MarkerDetection, NotFound> {
         let region = self.next_region(img.width(), img.height());
+        let expected = self.expected_corners();
         self.prediction = None;
+        let blur = self.last.as_ref().map_or(1.0, |d| d.blur_px);
+        if let Some((corners, _)) = expected
+            .filter(|(_, e)| *e <= 3.0)
+            .filter(|_| self.config.refine_expected_corners)
+            && img.width() >= 16
+            && img.height() >= 16
+            && let Some(found) =
+                detector::refine_prediction(img, &self.marker, &self.detector, &corners, blur)
+        {
+            self.last_search = Some(Search::Prediction);
+            self.update(Ok(&found));
+            return Ok(found);
+        }
         let frame_area = u64::from(img.width()) * u64::from(img.height());
         let result = match region {
             Some((region, side))
@@ -210,24 +265,34 @@ impl MarkerTracker {
                 detect(img, &self.marker, &self.detector)
             }
         };
-        match &result {
+        self.update(result.as_ref());
+        result
+    }
+
+    fn update(&mut self, result: Result<&MarkerDetection, &NotFound>) {
+        match result {
             Ok(found) => {
-                self.velocity = match (&self.last, self.missed) {
-                    (Some(last), 0) => mean(&found.points) - mean(&last.points),
-                    _ => Vector2::zeros(),
+                let velocity = match (&self.last, self.missed) {
+                    (Some(last), 0) => Some(mean(&found.points) - mean(&last.points)),
+                    _ => None,
                 };
+                self.velocity_change = match (velocity, self.velocity) {
+                    (Some(now), Some(before)) => Some((now - before).norm()),
+                    _ => None,
+                };
+                self.velocity = velocity;
                 self.last = Some(found.clone());
                 self.missed = 0;
             }
             Err(_) => {
                 self.missed += 1;
-                self.velocity = Vector2::zeros();
+                self.velocity = None;
+                self.velocity_change = None;
                 if self.missed > self.config.max_missed_frames {
                     self.last = None;
                     self.missed = 0;
                 }
             }
         }
-        result
     }
 }

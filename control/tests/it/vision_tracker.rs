@@ -3,7 +3,7 @@
 
 use hvs_control::camera::Intrinsics;
 use hvs_control::vision::{
-    DetectorConfig, MarkerModel, MarkerTracker, NotFound, Region, Search, detect,
+    DetectorConfig, MarkerModel, MarkerTracker, NotFound, Region, Search, TrackerConfig, detect,
 };
 use image::GrayImage;
 use nalgebra::Vector2;
@@ -15,6 +15,19 @@ fn tracker() -> MarkerTracker {
     MarkerTracker::new(MarkerModel::default(), DetectorConfig::default())
 }
 
+/// A tracker that skips the direct refinement of the expected corners.
+fn region_tracker() -> MarkerTracker {
+    let config = TrackerConfig {
+        refine_expected_corners: false,
+        ..TrackerConfig::default()
+    };
+    MarkerTracker::with_config(MarkerModel::default(), DetectorConfig::default(), config)
+}
+
+fn tracked(search: Option<Search>) -> bool {
+    matches!(search, Some(Search::Prediction | Search::Region(_)))
+}
+
 fn largest_difference(a: &[Vector2<f64>], b: &[Vector2<f64>]) -> f64 {
     a.iter()
         .zip(b)
@@ -22,11 +35,11 @@ fn largest_difference(a: &[Vector2<f64>], b: &[Vector2<f64>]) -> f64 {
         .fold(0.0, f64::max)
 }
 
-/// The same frame twice: the second search is the region around the first detection, and it
-/// gives the full-frame result (refinement runs on the whole image from the same candidates'
-/// corners, to the same tolerance).
+/// The same frame twice: the second is found from the expected corners (or, with that
+/// skipped, in the region around the first detection), and either gives the full-frame result
+/// (refinement runs on the whole image to the same fixed point, to its tolerance).
 #[test]
-fn region_search_gives_the_full_frame_result() {
+fn tracked_searches_give_the_full_frame_result() {
     for name in [
         "b0000_pos",
         "b0007_pos",
@@ -38,48 +51,54 @@ fn region_search_gives_the_full_frame_result() {
         let img = load_noisy(&broad_case(name));
         let full = detect(&img, &MarkerModel::default(), &DetectorConfig::default())
             .unwrap_or_else(|e| panic!("{name}: {e}"));
-        let mut t = tracker();
-        let first = t.track(&img).unwrap();
-        assert_eq!(t.last_search(), Some(Search::FullFrame), "{name}");
-        assert_eq!(first, full, "{name}");
-        let second = t
-            .track(&img)
-            .unwrap_or_else(|e| panic!("{name}: region: {e}"));
-        let Some(Search::Region(region)) = t.last_search() else {
-            panic!("{name}: searched {:?}", t.last_search());
-        };
-        let frame = f64::from(img.width()) * f64::from(img.height());
-        assert!(
-            region.area() as f64 <= 0.6 * frame,
-            "{name}: region {region:?}"
-        );
-        let d = largest_difference(&second.points, &full.points);
-        let dc = largest_difference(
-            &second.all_corners().copied().collect::<Vec<_>>(),
-            &full.all_corners().copied().collect::<Vec<_>>(),
-        );
-        assert!(
-            d < 0.01 && dc < 0.02,
-            "{name}: region result {d:.4} px (centres), {dc:.4} px (corners) from the full frame's"
-        );
+        for (mut t, path) in [(tracker(), "prediction"), (region_tracker(), "region")] {
+            let first = t.track(&img).unwrap();
+            assert_eq!(t.last_search(), Some(Search::FullFrame), "{name}");
+            assert_eq!(first, full, "{name}");
+            let second = t
+                .track(&img)
+                .unwrap_or_else(|e| panic!("{name}: {path}: {e}"));
+            match (path, t.last_search()) {
+                ("prediction", Some(Search::Prediction)) => {}
+                ("region", Some(Search::Region(region))) => {
+                    let frame = f64::from(img.width()) * f64::from(img.height());
+                    assert!(
+                        region.area() as f64 <= 0.6 * frame,
+                        "{name}: region {region:?}"
+                    );
+                }
+                (_, other) => panic!("{name}: {path}: searched {other:?}"),
+            }
+            let d = largest_difference(&second.points, &full.points);
+            let dc = largest_difference(
+                &second.all_corners().copied().collect::<Vec<_>>(),
+                &full.all_corners().copied().collect::<Vec<_>>(),
+            );
+            assert!(
+                d < 0.01 && dc < 0.02,
+                "{name}: {path}: {d:.4} px (centres), {dc:.4} px (corners) from the full frame's"
+            );
+        }
     }
 }
 
-/// A marker moving about 15 px and turning a little per frame, 640x480: after the first frame
-/// every frame is found in the region, which follows the motion, with the full frame's result.
+/// A marker moving about 15 px and turning a little per frame, 640x480, with a jump of 40 px
+/// more at frame 6: after the first frame every frame is tracked, from the expected corners
+/// when the motion is steady, in the region otherwise, with the full frame's result.
 #[test]
-fn a_moving_marker_is_tracked_in_the_region() {
+fn a_moving_marker_is_tracked() {
     let k = Intrinsics::new(500.0, 500.0, 320.0, 240.0, 640, 480).unwrap();
     let mut t = tracker();
     for frame in 0..10 {
         let f = f64::from(frame);
         let (r, tr) = look_at(1.2, -20.0 + 3.0 * f, 10.0, -8.0 + 1.5 * f);
         // Shift the marker across the image (camera translation along its x).
+        let jump = if frame >= 6 { 0.1 } else { 0.0 };
         let (mut img, truth) = render(
             &k,
             (
                 r,
-                tr + nalgebra::Vector3::new(-0.25 + 0.03 * f, 0.02 * f, 0.0),
+                tr + nalgebra::Vector3::new(-0.25 + 0.03 * f + jump, 0.02 * f, 0.0),
             ),
             0.7,
             1.0,
@@ -95,8 +114,11 @@ fn a_moving_marker_is_tracked_in_the_region() {
             err < 0.2 && d < 0.01,
             "frame {frame}: centre error {err:.3} px, {d:.4} px from the full frame's"
         );
+        // Frames 1-2 and 6-8: the velocity (or its change) is not known or large; 3-5 and 9:
+        // constant velocity.
         match (frame, t.last_search()) {
-            (0, Some(Search::FullFrame)) | (1.., Some(Search::Region(_))) => {}
+            (0, Some(Search::FullFrame)) | (1 | 2 | 6..=8, Some(Search::Region(_))) => {}
+            (3..=5 | 9, Some(Search::Prediction)) => {}
             (_, other) => panic!("frame {frame}: searched {other:?}"),
         }
     }
@@ -127,24 +149,20 @@ fn a_lost_marker_falls_back_to_the_whole_frame() {
     let (after, _) = t.next_region(img.width(), img.height()).unwrap();
     assert!(after.area() > before.area(), "{before:?} then {after:?}");
     t.track(&img).unwrap();
-    assert!(
-        matches!(t.last_search(), Some(Search::Region(_))),
-        "{:?}",
-        t.last_search()
-    );
+    assert!(tracked(t.last_search()), "{:?}", t.last_search());
 }
 
 /// A prediction from the servo loop places the region; a wrong one costs a full-frame search,
 /// not the detection; a non-finite one is ignored.
 #[test]
-fn predictions_place_the_region() {
+fn predictions_place_the_search() {
     let case = broad_case("b0000_pos");
     let img = load_noisy(&case);
     let mut t = tracker();
     let found = t.track(&img).unwrap();
     t.set_prediction(&found.points);
     t.track(&img).unwrap();
-    assert!(matches!(t.last_search(), Some(Search::Region(_))));
+    assert_eq!(t.last_search(), Some(Search::Prediction));
     let far = found
         .points
         .map(|p| Vector2::new(1280.0 - p.x, 720.0 - p.y));
@@ -158,7 +176,7 @@ fn predictions_place_the_region() {
     assert!(largest_difference(&again.points, &found.points) < 0.01);
     t.set_prediction(&[Vector2::new(f64::NAN, 0.0); 4]);
     t.track(&img).unwrap();
-    assert!(matches!(t.last_search(), Some(Search::Region(_))));
+    assert_eq!(t.last_search(), Some(Search::Prediction));
     t.reset();
     assert!(t.next_region(1280, 720).is_none());
     t.track(&img).unwrap();
