@@ -27,11 +27,13 @@ pub fn fit(from: &[Vector2<f64>], to: &[Vector2<f64>]) -> Option<Matrix3<f64>> {
     if from.len() != to.len() || from.len() < 4 {
         return None;
     }
-    let all_finite = from
+    // Finite, and small enough that sums and squares stay finite (no pixel or marker
+    // coordinate comes near 1e100).
+    let usable = from
         .iter()
         .chain(to)
-        .all(|p| p.x.is_finite() && p.y.is_finite());
-    if !all_finite {
+        .all(|p| p.x.abs() < 1e100 && p.y.abs() < 1e100);
+    if !usable {
         return None;
     }
     let (tf, tt) = (normalizer(from), normalizer(to));
@@ -47,9 +49,13 @@ pub fn fit(from: &[Vector2<f64>], to: &[Vector2<f64>]) -> Option<Matrix3<f64>> {
             a[(2 * i + 1, c)] = r1[c];
         }
     }
+    if !a.iter().all(|x| x.is_finite()) {
+        return None;
+    }
     // With exactly four points the system is 8x9: the zero rows added above make the SVD
-    // square enough to expose the null vector.
-    let svd = a.svd(false, true);
+    // square enough to expose the null vector. (A bounded number of iterations: an SVD that
+    // does not converge is a degenerate fit, not a hang.)
+    let svd = nalgebra::SVD::try_new(a, false, true, f64::EPSILON, 1000)?;
     let v_t = svd.v_t?;
     let (k, smallest) = svd
         .singular_values
@@ -103,6 +109,29 @@ mod tests {
             for p in &from {
                 assert!((apply(&fitted, p) - apply(&h, p)).norm() < 1e-8, "n = {n}");
             }
+        }
+    }
+
+    #[test]
+    fn huge_points_give_none_and_return() {
+        let from: Vec<_> = [(-0.1, 0.1), (0.1, 0.1), (0.1, -0.1), (-0.1, -0.1)]
+            .iter()
+            .map(|&(x, y)| Vector2::new(x, y))
+            .collect();
+        for big in [1e300, f64::MAX, 1e99, 1e150, -1e200] {
+            let to: Vec<_> = [(big, -big), (big, big), (-big, big), (-big, -big)]
+                .iter()
+                .map(|&(x, y)| Vector2::new(x, y))
+                .collect();
+            let _ = fit(&from, &to);
+            let mixed = vec![
+                Vector2::new(big, 1.0),
+                Vector2::new(1.0, 2.0),
+                Vector2::new(-3.0, big),
+                Vector2::new(5e-324, -big),
+            ];
+            let _ = fit(&from, &mixed);
+            let _ = fit(&mixed, &from);
         }
     }
 

@@ -215,3 +215,61 @@ fn the_tracker_never_panics() {
         (0, 0, 100, 50)
     );
 }
+
+mod properties {
+    use super::*;
+    use proptest::prelude::*;
+
+    /// Rectangles of any grey on any background, some of them marker-sized squares.
+    fn scene() -> impl Strategy<Value = GrayImage> {
+        (
+            16u32..200,
+            16u32..150,
+            proptest::collection::vec((0u32..200, 0u32..150, 1u32..40, 1u32..40, 0u8..=255), 0..12),
+            0u8..=255,
+        )
+            .prop_map(|(w, h, rects, bg)| {
+                GrayImage::from_fn(w, h, |x, y| {
+                    let mut v = bg;
+                    for &(rx, ry, rw, rh, c) in &rects {
+                        if (rx..rx + rw).contains(&x) && (ry..ry + rh).contains(&y) {
+                            v = c;
+                        }
+                    }
+                    image::Luma([v])
+                })
+            })
+    }
+
+    fn coordinate() -> impl Strategy<Value = f64> {
+        prop_oneof![
+            -500.0..700.0f64,
+            Just(f64::NAN),
+            Just(f64::INFINITY),
+            Just(1e300),
+            Just(-1e-300),
+            Just(0.0)
+        ]
+    }
+
+    proptest! {
+        #![proptest_config(ProptestConfig::with_cases(100))]
+        #[test]
+        fn tracker_never_panics(
+            frames in proptest::collection::vec(scene(), 1..4),
+            prediction in proptest::collection::vec(coordinate(), 8),
+        ) {
+            let mut t = tracker();
+            let img = load_noisy(&broad_case("b0001_pos"));
+            let _ = t.track(&img);
+            for (i, frame) in frames.iter().enumerate() {
+                if i == 1 {
+                    let p: Vec<Vector2<f64>> =
+                        prediction.chunks(2).map(|c| Vector2::new(c[0], c[1])).collect();
+                    t.set_prediction(&[p[0], p[1], p[2], p[3]]);
+                }
+                let _ = t.track(frame);
+            }
+        }
+    }
+}
