@@ -37,6 +37,7 @@ fn bench(c: &mut Criterion) {
         "clean_1.0m_yaw30",
         "clean_goal_0.40m_frontal",
         "hard_clutter_1.2m",
+        "clean_3.5m",
     ] {
         let img = image(name);
         c.bench_function(&format!("detect_1280x720_{name}"), |b| {

@@ -74,9 +74,22 @@ pub(crate) fn downsample2(img: &GrayImage) -> Option<GrayImage> {
 /// (imageproc's `otsu_level` gives the same level but builds its histogram pixel by pixel
 /// through a generic accessor, at about 0.5 ms for 640x360; this loop takes a tenth of that.)
 pub(crate) fn otsu_level(img: &GrayImage) -> u8 {
+    // Four interleaved histograms (no store-to-load chain on runs of equal pixels), summed.
+    let mut parts = [[0u32; 256]; 4];
+    let raw = img.as_raw();
+    for chunk in raw.chunks_exact(4) {
+        for (part, &p) in parts.iter_mut().zip(chunk) {
+            part[p as usize] += 1;
+        }
+    }
+    for &p in raw.chunks_exact(4).remainder() {
+        parts[0][p as usize] += 1;
+    }
     let mut hist = [0u64; 256];
-    for &p in img.as_raw() {
-        hist[p as usize] += 1;
+    for part in &parts {
+        for (h, &n) in hist.iter_mut().zip(part) {
+            *h += u64::from(n);
+        }
     }
     let total: u64 = hist.iter().sum();
     let sum_all: f64 = hist
@@ -108,10 +121,12 @@ pub(crate) fn binarize_otsu(img: &GrayImage) -> GrayImage {
     // Pixels at or below Otsu's level are dark. The level can be 0 on flat-shaded renders with
     // few grey levels, and the split is still right (black squares are exactly 0).
     let level = otsu_level(img);
-    let mut out = img.clone();
-    out.iter_mut()
-        .for_each(|p| *p = if *p <= level { 255 } else { 0 });
-    out
+    let out: Vec<u8> = img
+        .as_raw()
+        .iter()
+        .map(|&p| if p <= level { 255 } else { 0 })
+        .collect();
+    GrayImage::from_raw(img.width(), img.height(), out).unwrap_or_default()
 }
 
 /// Dark = 255 where a pixel is more than 12 grey levels below the (integer) mean of the square window
