@@ -147,11 +147,11 @@ fn try_set(
 const BLUR_MODEL_ERROR: f64 = 0.5;
 
 /// Smallest contrast `(light − dark) / light` of a square over the largest of the four (on
-/// the broad sets: at least 0.96 for the marker, at most 0.37 for a grey patch over a square).
+/// the broad sets: at least 0.96 for the marker, at most 0.35 for a grey patch over a square).
 const MIN_CONTRAST_RATIO: f64 = 0.7;
 
 /// Largest difference of a square's edge offset from the four's mean, in units of
-/// 0.5 px + 0.05 side (on the broad sets: at most 0.15 for the marker, at least 0.86 for a
+/// 0.5 px + 0.05 side (on the broad sets: at most 0.14 for the marker, at least 0.71 for a
 /// moved square and 1.7 for a disc over one).
 const MAX_OFFSET_SPREAD: f64 = 0.5;
 
