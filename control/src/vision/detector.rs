@@ -3,20 +3,21 @@
 //!
 //! 1. Candidates ([`super::candidates`]): Otsu's threshold, then a local-mean threshold (for
 //!    uneven light), on box-downsampled copies of large images first (1/4, 1/2 scale: cheap,
-//!    and enough for squares above about 16 px) and then on the full image (squares down to
-//!    [`DetectorConfig::min_square_side_px`]); convex quadrilateral outlines not touching the
-//!    border of the searched image.
+//!    and enough for squares above about 16 px), then at full resolution (squares down to
+//!    [`DetectorConfig::min_square_side_px`]) around the dark regions too small for the half
+//!    scale, if it saw at least four; convex quadrilateral outlines not touching the border of
+//!    the searched image.
 //! 2. Layout ([`super::layout`]): sets of four whose 16 corners agree with one plane homography
 //!    of the marker, within the corners' own error; this rejects clutter, a missing or moved
 //!    square, a blank board.
 //! 3. Refinement ([`super::edges`]), always on the full image: each square's corners from its
 //!    edges, with the blur measured and modelled; then the layout test again, now against the
-//!    noise of the refined corners, with the uniform edge offset that a nonlinear camera
-//!    response leaves under blur measured and removed; the projected centres are the
-//!    intersections of the diagonals.
+//!    noise of the refined corners, with each square's edge offset (what a nonlinear camera
+//!    response leaves under blur) measured and removed, and the four squares' contrasts and
+//!    offsets required to agree; the projected centres are the intersections of the diagonals.
 //!
-//! [`detect`] searches the whole frame; [`super::MarkerTracker`] searches a region around the
-//! previous detection first.
+//! [`detect`] searches the whole frame; [`super::MarkerTracker`] looks where the previous
+//! detection says first.
 
 use std::borrow::Cow;
 

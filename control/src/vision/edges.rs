@@ -7,12 +7,13 @@
 //! perspective, and a symmetric blur moves no edge located by its area (see `edge_points`).
 //!
 //! Blur is modelled, not assumed away: each pass measures the edge spread (the standard
-//! deviation of a Gaussian blur, from the width of the profiles' transition) and the next pass
-//! reaches far enough across the edge (3.5 spreads each side, where the square allows) for the
-//! profile to contain the whole transition. What a symmetric blur cannot do, a nonlinear camera
-//! response (gamma) then does: it moves every edge in or out by the same amount, which the
-//! layout test measures and removes (see `super::layout`), because the marker's square size is
-//! known.
+//! deviation of a Gaussian blur, from the width of the profiles' transition) and sizes the next
+//! pass's window by it (3.5 spreads each side, where the square allows). Passes first converge
+//! from the candidates' corners with a window that reaches far onto the board, then polish with
+//! a window symmetric about the edge, whose width then biases nothing (see [`Mode`]). What a
+//! symmetric blur cannot do, a nonlinear camera response (gamma, saturation) then does: it
+//! moves every edge of a square in or out by the same amount, which the layout test measures
+//! and removes (see `super::layout`), because the marker's square size is known.
 
 use image::GrayImage;
 use nalgebra::{Matrix2, Vector2};

@@ -17,8 +17,10 @@
 //!   moves every edge of a square in or out by the same amount under blur, which a homography
 //!   cannot absorb (the square side is fixed in the model) and the known square size measures.
 //!   A moved or foreign square is no size change and stays in the residual. The set passes when
-//!   the residual's RMS is within [`VerifyLimits::sigmas`] of the noise (plus a relative
-//!   model-error floor).
+//!   the residual's RMS is within [`VerifyLimits::sigmas`] of the noise (plus a model error: a
+//!   fraction of the side, and what blur does near the corners), within a fraction of the side
+//!   whatever the noise, and when the four squares agree: one ink (their contrasts) and one size
+//!   (their edge offsets).
 
 use nalgebra::{Matrix3, Vector2};
 

@@ -1,34 +1,4 @@
-//! Tracking the marker from frame to frame: look where it should be first, the whole frame only
-//! when that fails.
-//!
-//! The squares' corners are expected where the previous detection was, moved by the last
-//! frame-to-frame displacement, or where the four points the servo loop predicts with
-//! [`MarkerTracker::set_prediction`] put them. Three searches, in turn, until one finds the
-//! marker (each checked by the same layout test as [`detect`]):
-//!
-//! 1. [`Search::Prediction`]: when the expected corners are within about 3 px (the last
-//!    displacement was small, or the loop predicted), the edges are refined from them directly,
-//!    with no candidate search at all;
-//! 2. [`Search::Region`]: candidates are searched in a region of interest, the bounding box of
-//!    the expected corners grown by a margin (a fraction of the marker's image size, at least
-//!    [`TrackerConfig::min_margin_px`], plus the last displacement again, and more for each
-//!    frame the marker was missed), at the scale the expected square size allows;
-//! 3. [`Search::FullFrameAfterRegion`]: the whole frame, as [`detect`].
-//!
-//! Refinement always runs on the full image and to the same fixed point, so whichever search
-//! found it, a detection is the one [`detect`] gives on the whole frame (to within the
-//! refinement tolerance, about 0.005 px).
-//!
-//! # Example
-//!
-//! ```
-//! use hvs_control::vision::{DetectorConfig, MarkerModel, MarkerTracker, Search};
-//!
-//! let mut tracker = MarkerTracker::new(MarkerModel::default(), DetectorConfig::default());
-//! let blank = image::GrayImage::from_pixel(640, 480, image::Luma([200]));
-//! assert!(tracker.track(&blank).is_err());
-//! assert_eq!(tracker.last_search(), Some(Search::FullFrame));
-//! ```
+//! Tracking the marker from frame to frame (see [`MarkerTracker`]).
 
 use image::GrayImage;
 use nalgebra::Vector2;
@@ -82,7 +52,37 @@ pub enum Search {
     FullFrame,
 }
 
-/// A stateful detector for a video stream. See the [module documentation](self).
+/// A stateful detector for a video stream: it looks where the marker should be first, the
+/// whole frame only when that fails.
+///
+/// The squares' corners are expected where the previous detection was, moved by the last
+/// frame-to-frame displacement, or where the four points the servo loop predicts with
+/// [`MarkerTracker::set_prediction`] put them. Three searches, in turn, until one finds the
+/// marker (each checked by the same layout test as [`detect`]):
+///
+/// 1. [`Search::Prediction`]: when the expected corners are within about 3 px (the last
+///    displacement was small, or the loop predicted), the edges are refined from them directly,
+///    with no candidate search at all;
+/// 2. [`Search::Region`]: candidates are searched in a region of interest, the bounding box of
+///    the expected corners grown by a margin (a fraction of the marker's image size, at least
+///    [`TrackerConfig::min_margin_px`], plus the last displacement again, and more for each
+///    frame the marker was missed), at the scale the expected square size allows;
+/// 3. [`Search::FullFrameAfterRegion`]: the whole frame, as [`detect`].
+///
+/// Refinement always runs on the full image and to the same fixed point, so whichever search
+/// found it, a detection is the one [`detect`] gives on the whole frame (to within the
+/// refinement tolerance, about 0.005 px).
+///
+/// # Example
+///
+/// ```
+/// use hvs_control::vision::{DetectorConfig, MarkerModel, MarkerTracker, Search};
+///
+/// let mut tracker = MarkerTracker::new(MarkerModel::default(), DetectorConfig::default());
+/// let blank = image::GrayImage::from_pixel(640, 480, image::Luma([200]));
+/// assert!(tracker.track(&blank).is_err());
+/// assert_eq!(tracker.last_search(), Some(Search::FullFrame));
+/// ```
 #[derive(Debug, Clone)]
 pub struct MarkerTracker {
     marker: MarkerModel,
