@@ -228,6 +228,7 @@ pub fn summary(scenario: &Scenario, r: &EpisodeResult, options: EpisodeOptions) 
         "periods_coasted": r.servo_samples().iter().filter(|s| s.coasting).count(),
         "periods_without_marker": r.servo_samples().iter().filter(|s| !s.marker_visible).count(),
         "kalman_filter": r.filter_stats(),
+        "tracker_searches": tracker_searches(r),
         "timing_s": {
             "physics": r.timing.physics,
             "render": r.timing.render,
@@ -242,6 +243,28 @@ pub fn summary(scenario: &Scenario, r: &EpisodeResult, options: EpisodeOptions) 
         map.extend(table);
     }
     v
+}
+
+/// How often the marker tracker found the marker from its prediction, in its region of
+/// interest, in the whole frame after the region failed, or searched only the whole frame.
+pub fn tracker_searches(r: &EpisodeResult) -> Value {
+    use hvs_control::vision::Search;
+    let mut counts = [0usize; 4];
+    for s in &r.samples {
+        match s.search {
+            Some(Search::Prediction) => counts[0] += 1,
+            Some(Search::Region(_)) => counts[1] += 1,
+            Some(Search::FullFrameAfterRegion(_)) => counts[2] += 1,
+            Some(Search::FullFrame) => counts[3] += 1,
+            None => {}
+        }
+    }
+    json!({
+        "prediction": counts[0],
+        "region": counts[1],
+        "full_frame_after_region": counts[2],
+        "full_frame": counts[3],
+    })
 }
 
 fn csv_number(out: &mut String, x: f64) {

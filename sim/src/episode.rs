@@ -153,6 +153,8 @@ pub struct Sample {
     pub coasting: bool,
     /// Age of the frame measured this period (s).
     pub frame_age: Option<f64>,
+    /// Where the marker tracker looked, when it searched a frame this period.
+    pub search: Option<hvs_control::vision::Search>,
 }
 
 /// The whole episode.
@@ -618,6 +620,7 @@ fn sample(
         marker_visible: report.is_some_and(|r| r.points.is_some()),
         coasting: report.is_some_and(|r| matches!(r.status, StepStatus::Coasting { .. })),
         frame_age: report.and_then(|r| r.frame_age_secs),
+        search: report.and_then(|r| r.search),
     }
 }
 

@@ -32,7 +32,9 @@ use crate::law::{ServoInputs, ServoLaw, joint_command};
 use crate::pinv::PseudoInverseMethod;
 use crate::robot::{Camera, Robot};
 use crate::saturation::{VelocityLimits, saturate};
-use crate::vision::{DetectorConfig, MarkerModel, PoseSettings, detect, solve_planar_pose};
+use crate::vision::{
+    DetectorConfig, MarkerModel, MarkerTracker, PoseSettings, Search, solve_planar_pose,
+};
 
 pub use report::{StepReport, StepStatus, StepTiming};
 pub use target::ServoTarget;
@@ -127,7 +129,10 @@ pub struct ServoLoop {
     model: MobileManipulator,
     marker: MarkerModel,
     target: ServoTarget,
-    detector: DetectorConfig,
+    /// Finds the marker in each frame, looking where it was first.
+    tracker: MarkerTracker,
+    /// Where the tracker looked this period.
+    search: Option<Search>,
     filter: Option<PoseKalmanFilter>,
     previous_pose: Option<Isometry3<f64>>,
     /// The first period of the current run without a measurement.
@@ -149,12 +154,14 @@ impl ServoLoop {
         marker: MarkerModel,
         target: ServoTarget,
     ) -> Self {
+        let tracker = MarkerTracker::new(marker.clone(), DetectorConfig::default());
         Self {
             config,
             model,
             marker,
             target,
-            detector: DetectorConfig::default(),
+            tracker,
+            search: None,
             filter: None,
             previous_pose: None,
             lost_since: None,
@@ -214,8 +221,9 @@ impl ServoLoop {
             )));
         }
         let clock = Instant::now();
-        let found = detect(&frame.image, &self.marker, &self.detector);
+        let found = self.tracker.track(&frame.image);
         timing.detect_secs = clock.elapsed().as_secs_f64();
+        self.search = self.tracker.last_search();
         let mut found = match found {
             Ok(found) => found,
             Err(reason) => return Ok(Err(reason.to_string())),
@@ -387,6 +395,7 @@ impl ServoLoop {
             law: None,
             jacobian_sigma_min: f64::NAN,
             frame_age_secs: frame_age,
+            search: self.search.take(),
             timing,
         };
         let (Some(estimate), Some((_, kin)), true) = (estimate, kin, report.status.is_moving())

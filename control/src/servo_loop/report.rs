@@ -61,6 +61,8 @@ pub struct StepReport {
     pub jacobian_sigma_min: f64,
     /// Age of the frame measured this period (s): 0 when it was exposed at the period's start.
     pub frame_age_secs: Option<f64>,
+    /// Where the tracker looked for the marker, when a frame was searched this period.
+    pub search: Option<crate::vision::Search>,
     /// Wall-clock time spent in each stage of this period.
     pub timing: StepTiming,
 }
