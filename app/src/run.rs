@@ -229,6 +229,7 @@ pub fn summary(scenario: &Scenario, r: &EpisodeResult, options: EpisodeOptions) 
         "periods_without_marker": r.servo_samples().iter().filter(|s| !s.marker_visible).count(),
         "kalman_filter": r.filter_stats(),
         "tracker_searches": tracker_searches(r),
+        "stalled_at_s": r.samples.iter().filter(|s| s.stalled).map(|s| s.t).collect::<Vec<_>>(),
         "timing_s": {
             "physics": r.timing.physics,
             "render": r.timing.render,

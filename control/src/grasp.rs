@@ -18,7 +18,9 @@ use crate::error::Result;
 use crate::kinematics::{ARM_DOF, ArmJoints, BasePose, Command};
 use crate::pinv::{PseudoInverseMethod, pseudo_inverse};
 use crate::robot::{Camera, Robot};
-use crate::servo_loop::{GraspCriterion, ServoLoop, ServoTarget, StepReport, StepStatus};
+use crate::servo_loop::{
+    GraspCriterion, ServoLoop, ServoTarget, StallCriterion, StepReport, StepStatus,
+};
 
 /// Settings of the grasp after servoing.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -54,6 +56,12 @@ impl Default for GraspSettings {
                 position_m: 0.02,
                 rotation_rad: 0.05,
                 pixel_rms: 15.0,
+                stall: Some(StallCriterion {
+                    position_m: 0.05,
+                    rotation_rad: 0.1,
+                    pixel_rms: 50.0,
+                    ..StallCriterion::default()
+                }),
             },
         }
     }

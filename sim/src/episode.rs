@@ -155,6 +155,8 @@ pub struct Sample {
     pub frame_age: Option<f64>,
     /// Where the marker tracker looked, when it searched a frame this period.
     pub search: Option<hvs_control::vision::Search>,
+    /// The target counted as reached this period because the servoing stalled near it.
+    pub stalled: bool,
 }
 
 /// The whole episode.
@@ -621,6 +623,7 @@ fn sample(
         coasting: report.is_some_and(|r| matches!(r.status, StepStatus::Coasting { .. })),
         frame_age: report.and_then(|r| r.frame_age_secs),
         search: report.and_then(|r| r.search),
+        stalled: report.is_some_and(|r| r.stalled),
     }
 }
 

@@ -28,7 +28,7 @@ use crate::frames;
 use crate::ibvs::ImagePoints;
 use crate::kalman::{KalmanSettings, PoseKalmanFilter};
 use crate::kinematics::{Command, GlobalJacobianMatrix, MobileManipulator};
-use crate::law::{ServoInputs, ServoLaw, joint_command};
+use crate::law::{LawOutput, ServoInputs, ServoLaw, joint_command};
 use crate::pinv::PseudoInverseMethod;
 use crate::robot::{Camera, Robot};
 use crate::saturation::{VelocityLimits, saturate};
@@ -51,6 +51,9 @@ pub struct GraspCriterion {
     pub rotation_rad: f64,
     /// Largest RMS image error of the four points (px) (default: 8).
     pub pixel_rms: f64,
+    /// When a loop that stopped making progress near the target counts as there (default:
+    /// [`StallCriterion::default`]; `None`: never).
+    pub stall: Option<StallCriterion>,
 }
 
 impl Default for GraspCriterion {
@@ -59,6 +62,42 @@ impl Default for GraspCriterion {
             position_m: 0.01,
             rotation_rad: 0.03,
             pixel_rms: 8.0,
+            stall: Some(StallCriterion::default()),
+        }
+    }
+}
+
+/// The target counts as reached when the servoing has stalled near it: for `window_secs` of
+/// measured periods the position error stayed within `position_m` (rotation within
+/// `rotation_rad`, image error within `pixel_rms`) and fell by less than `min_progress_m`.
+///
+/// An exponentially converging law never stalls in free space; it stalls when the target it
+/// believes in cannot be reached: the fingers against the object when the calibration (camera
+/// intrinsics, hand-eye, the marker's mounting) puts the believed goal a centimetre beyond the
+/// true one, or when the image and pose targets of the hybrid law disagree by that much.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct StallCriterion {
+    /// How long the progress is watched (s) (default: 2).
+    pub window_secs: f64,
+    /// Least decrease of the position error over the window that counts as progress (m)
+    /// (default: 0.001).
+    pub min_progress_m: f64,
+    /// Largest position error (m) (default: 0.03).
+    pub position_m: f64,
+    /// Largest rotation error θ (rad) (default: 0.06).
+    pub rotation_rad: f64,
+    /// Largest RMS image error (px) (default: 30).
+    pub pixel_rms: f64,
+}
+
+impl Default for StallCriterion {
+    fn default() -> Self {
+        Self {
+            window_secs: 2.0,
+            min_progress_m: 0.001,
+            position_m: 0.03,
+            rotation_rad: 0.06,
+            pixel_rms: 30.0,
         }
     }
 }
@@ -144,6 +183,9 @@ pub struct ServoLoop {
     last_jacobian: Option<GlobalJacobianMatrix>,
     last_rates: Command,
     last_stamp: Option<f64>,
+    /// The measured periods' (time, position error) within the stall window, and whether each
+    /// was within the stall criterion's bounds.
+    progress: std::collections::VecDeque<(f64, f64, bool)>,
 }
 
 impl ServoLoop {
@@ -169,6 +211,7 @@ impl ServoLoop {
             last_jacobian: None,
             last_rates: Command::zeros(),
             last_stamp: None,
+            progress: std::collections::VecDeque::new(),
         }
     }
 
@@ -180,11 +223,13 @@ impl ServoLoop {
     /// Aims at a new target from the next period on (the filter and pose tracking carry over).
     pub fn set_target(&mut self, target: ServoTarget) {
         self.target = target;
+        self.progress.clear();
     }
 
     /// Changes when the target counts as reached, from the next period on.
     pub fn set_criterion(&mut self, criterion: GraspCriterion) {
         self.config.grasp = criterion;
+        self.progress.clear();
     }
 
     /// The settings.
@@ -305,6 +350,29 @@ impl ServoLoop {
         Ok(())
     }
 
+    /// Logs this period's errors and says whether the servoing has stalled (see
+    /// [`StallCriterion`]).
+    fn stalled(&mut self, stall: &StallCriterion, now: f64, out: &LawOutput) -> bool {
+        let near = out.position_error() < stall.position_m
+            && out.rotation_error() < stall.rotation_rad
+            && out.pixel_rms() < stall.pixel_rms;
+        self.progress.push_back((now, out.position_error(), near));
+        while self
+            .progress
+            .front()
+            .is_some_and(|(t, _, _)| now - t > stall.window_secs + 1e-9)
+        {
+            self.progress.pop_front();
+        }
+        let Some(&(first, first_error, _)) = self.progress.front() else {
+            return false;
+        };
+        // A full window (to within a period), near the target throughout, without progress.
+        now - first >= stall.window_secs - 0.5 * self.config.period_secs
+            && self.progress.iter().all(|(_, _, near)| *near)
+            && first_error - out.position_error() < stall.min_progress_m
+    }
+
     /// One control period. Errors are the robot's or camera's own (a driver failure), or the
     /// marker unseen beyond `marker_timeout_secs`; everything else the loop meets ends in a
     /// [`StepStatus`].
@@ -396,6 +464,7 @@ impl ServoLoop {
             jacobian_sigma_min: f64::NAN,
             frame_age_secs: frame_age,
             search: self.search.take(),
+            stalled: false,
             timing,
         };
         let (Some(estimate), Some((_, kin)), true) = (estimate, kin, report.status.is_moving())
@@ -435,11 +504,16 @@ impl ServoLoop {
         let (command, sigma) =
             joint_command(&kin.global_jacobian, &out.gripper_twist, self.config.pinv);
         report.jacobian_sigma_min = sigma;
-        let g = &self.config.grasp;
-        let reached = report.status == StepStatus::Servoing
+        let g = self.config.grasp;
+        let measured = report.status == StepStatus::Servoing;
+        let mut reached = measured
             && out.position_error() < g.position_m
             && out.rotation_error() < g.rotation_rad
             && out.pixel_rms() < g.pixel_rms;
+        if let (Some(stall), true, false) = (g.stall, measured, reached) {
+            report.stalled = self.stalled(&stall, now, &out);
+            reached = report.stalled;
+        }
         report.law = Some(out);
         if reached {
             robot.stop()?;

@@ -63,6 +63,9 @@ pub struct StepReport {
     pub frame_age_secs: Option<f64>,
     /// Where the tracker looked for the marker, when a frame was searched this period.
     pub search: Option<crate::vision::Search>,
+    /// The target counts as reached because the servoing stalled near it
+    /// ([`StallCriterion`](super::StallCriterion)), not by the criterion itself.
+    pub stalled: bool,
     /// Wall-clock time spent in each stage of this period.
     pub timing: StepTiming,
 }

@@ -236,3 +236,63 @@ fn losing_the_marker_coasts_then_stops_the_robot_then_gives_up() {
     );
     panic!("the loop never gave up");
 }
+
+/// The robot stops moving 2 cm before the goal (the fingers against the object): the loop
+/// counts the target as reached once it has stalled there for about the stall window (2 s: the
+/// last periods before the block made little progress already), and
+/// without a stall criterion it never does.
+#[test]
+fn a_loop_stalled_near_the_goal_counts_as_there_after_the_stall_window() {
+    use hvs_control::servo_loop::GraspCriterion;
+    for stall in [true, false] {
+        let (model, mut servo, mut camera, world_from_marker) = setup(ServoLaw::paper_hybrid());
+        if !stall {
+            servo.set_criterion(GraspCriterion {
+                stall: None,
+                ..GraspCriterion::default()
+            });
+        }
+        let mut robot = DummyRobot::new(
+            BasePose::new(0.25, -1.9, std::f64::consts::FRAC_PI_2 + 0.12),
+            ArmJoints::from(GOAL_Q) + ArmJoints::repeat(0.04),
+        );
+        let mut blocked_at = None;
+        let mut outcome = None;
+        for i in 0..1500 {
+            let k = model.kinematics(&robot.base, &robot.q);
+            let distance = (k.world_from_gripper.translation.vector
+                - servo.target().world_from_goal.translation.vector)
+                .norm();
+            if distance < 0.02 && blocked_at.is_none() {
+                blocked_at = Some(robot.time_secs);
+            }
+            camera.camera_from_marker = k.world_from_camera.inverse() * world_from_marker;
+            camera.stamp = robot.time_secs;
+            let report = servo.step(&mut robot, &mut camera).unwrap();
+            if report.status == StepStatus::Converged {
+                outcome = Some((i, robot.time_secs, report.stalled, distance));
+                break;
+            }
+            if blocked_at.is_none() {
+                for _ in 0..10 {
+                    robot.step(0.01);
+                }
+            } else {
+                robot.time_secs += 0.1;
+            }
+        }
+        let blocked = blocked_at.expect("the robot came within 2 cm");
+        match (stall, outcome) {
+            (true, Some((_, t, stalled, distance))) => {
+                eprintln!(
+                    "blocked at {blocked:.1} s, {distance:.4} m from the goal; stalled → reached \
+                     at {t:.1} s"
+                );
+                assert!(stalled);
+                assert!((1.5..2.6).contains(&(t - blocked)), "{blocked} → {t}");
+            }
+            (false, None) => {}
+            (stall, outcome) => panic!("stall criterion {stall}: {outcome:?}"),
+        }
+    }
+}
