@@ -26,6 +26,8 @@ pub enum Command {
     Inspect(InspectArgs),
     /// Find the marker in an image and estimate its pose in the camera frame.
     Detect(DetectArgs),
+    /// Rerun the vision of an episode on its recorded frames: tracker, undistortion, pose.
+    Replay(ReplayArgs),
     /// Render the camera's view of a scenario's initial state, with the expected marker points.
     Snapshot(SnapshotArgs),
     /// Servo a free-flying camera on four points (IBVS, PBVS or HVS), as ViSP's vpSimulatorCamera.
@@ -45,6 +47,9 @@ pub enum Command {
     /// Hand-eye calibration: collect poses, then solve for the camera's mount on the gripper.
     #[command(subcommand)]
     Calibrate(CalibrateCommand),
+    /// Cameras: record a V4L2 (UVC) camera's frames for `hvs replay`.
+    #[command(subcommand)]
+    Camera(CameraCommand),
     /// Emulators of the robot's devices, on loopback, for tests without the robot.
     #[command(subcommand)]
     Emulate(EmulateCommand),
@@ -109,6 +114,77 @@ printed and in summary.json); 2 bad input or a set-up error (nothing moved).";
 pub enum EmulateCommand {
     /// A UR controller: RTDE (protocol 2) and the secondary interface, with its watchdog.
     Ur(EmulateUrArgs),
+    /// A ROS 2 differential base over DDS: Twists from `cmd_vel` drive it, `nav_msgs/Odometry`
+    /// goes out on `odom` (as `diff_drive_controller`).
+    Base(EmulateBaseArgs),
+}
+
+/// `hvs emulate base`.
+#[derive(Debug, Args)]
+pub struct EmulateBaseArgs {
+    /// The base is the simulator's (Rapier physics, wheel odometry) from this scenario's start
+    /// pose (default: the embedded paper scenario); without --sim, a kinematic unicycle at the
+    /// origin.
+    #[arg(long, value_name = "SCENARIO.toml", num_args = 0..=1)]
+    pub sim: Option<Option<PathBuf>>,
+    /// The ROS domain (`ROS_DOMAIN_ID`), 0 to 232.
+    #[arg(long, default_value_t = 0)]
+    pub domain: u16,
+    /// The Twist topic.
+    #[arg(long, default_value = "cmd_vel")]
+    pub cmd_vel: String,
+    /// The odometry topic.
+    #[arg(long, default_value = "odom")]
+    pub odom: String,
+    /// The odometry rate (Hz).
+    #[arg(long, default_value_t = 50.0)]
+    pub odom_rate_hz: f64,
+    /// Talk DDS on 127.0.0.1 only (default: every interface, as a ROS 2 node).
+    #[arg(long)]
+    pub loopback: bool,
+    /// Stop after this many seconds (default: run until killed).
+    #[arg(long)]
+    pub seconds: Option<f64>,
+}
+
+/// `hvs camera ...`.
+#[derive(Debug, Subcommand)]
+pub enum CameraCommand {
+    /// Record a V4L2 camera's frames (grey PNGs and frames.csv with their capture times).
+    Record(CameraRecordArgs),
+}
+
+/// `hvs camera record`.
+#[derive(Debug, Args)]
+pub struct CameraRecordArgs {
+    /// The V4L2 device.
+    #[arg(long, default_value = "/dev/video0")]
+    pub device: PathBuf,
+    /// The frame size asked of the device, WIDTHxHEIGHT (both eyes of a side-by-side stereo
+    /// camera: 2560x720 for a ZED at HD720).
+    #[arg(long, default_value = "1280x720")]
+    pub size: String,
+    /// The pixel format asked of the device: yuyv, uyvy, mjpeg or grey.
+    #[arg(long, default_value = "yuyv")]
+    pub format: String,
+    /// Frames per second asked of the device (default: its current rate).
+    #[arg(long)]
+    pub fps: Option<u32>,
+    /// Keep the left half of each frame (a side-by-side stereo camera's left eye).
+    #[arg(long)]
+    pub left_eye: bool,
+    /// Where the frames go (frame_NNNNNN.png and frames.csv).
+    #[arg(long, value_name = "DIR")]
+    pub frames: PathBuf,
+    /// Stop after this many seconds (default: at Ctrl-C).
+    #[arg(long, value_name = "S")]
+    pub duration: Option<f64>,
+    /// Stop after this many frames.
+    #[arg(long, value_name = "N")]
+    pub count: Option<usize>,
+    /// Replace the old frames in DIR.
+    #[arg(long)]
+    pub force: bool,
 }
 
 /// `hvs emulate ur`.
@@ -255,6 +331,11 @@ pub struct RunArgs {
     /// Also save the rendered camera frames as DIR/frame_NNNNNN.png.
     #[arg(long, value_name = "DIR")]
     pub frames: Option<PathBuf>,
+    /// Also record the episode for the Rerun viewer: the robot and the scene in 3-D, the
+    /// camera and its frames, the points, paths, commands and errors, on the simulation clock
+    /// (needs hvs built with `--features rerun`).
+    #[arg(long, value_name = "FILE.rrd")]
+    pub rrd: Option<PathBuf>,
     /// Servo on the camera-only gripper pose (no Kalman filter).
     #[arg(long)]
     pub no_kalman: bool,
@@ -357,12 +438,10 @@ pub struct SnapshotArgs {
     pub force: bool,
 }
 
-/// `hvs detect`.
+/// The camera and the marker of `hvs detect` and `hvs replay`.
 #[derive(Debug, Args)]
-pub struct DetectArgs {
-    /// The image (PNG, JPEG, PNM or BMP; colour is converted to grey).
-    pub image: PathBuf,
-    /// Camera intrinsics in pixels: FX,FY,CX,CY.
+pub struct VisionArgs {
+    /// Camera intrinsics in pixels: FX,FY,CX,CY (the image size is the images').
     #[arg(long, value_name = "FX,FY,CX,CY", default_value = "700,700,640,360", allow_hyphen_values = true, value_parser = parse_list)]
     pub intrinsics: NumberList,
     /// A camera calibration file (OpenCV YAML/JSON, ROS camera_info YAML): its intrinsics
@@ -372,6 +451,40 @@ pub struct DetectArgs {
     /// Marker description (TOML: board_size, square_side, centres); default: the paper's board.
     #[arg(long, value_name = "FILE.toml")]
     pub marker: Option<PathBuf>,
+}
+
+/// `hvs detect`.
+#[derive(Debug, Args)]
+pub struct DetectArgs {
+    /// The image (PNG, JPEG, PNM or BMP; colour is converted to grey).
+    pub image: PathBuf,
+    /// The camera and the marker.
+    #[command(flatten)]
+    pub vision: VisionArgs,
+    /// Print one JSON object instead of a readable summary.
+    #[arg(long)]
+    pub json: bool,
+}
+
+/// `hvs replay`.
+#[derive(Debug, Args)]
+pub struct ReplayArgs {
+    /// A frame directory: PNG frames and `frames.csv` (`file,stamp_s`), as `hvs run --frames
+    /// DIR` and `hvs robot --frames DIR` write.
+    pub dir: PathBuf,
+    /// The camera (the image size is the frames') and the marker.
+    #[command(flatten)]
+    pub vision: VisionArgs,
+    /// Play the frames at their recorded rate (frames that fall due together: the newest is
+    /// taken, as a live camera's driver does); default: every frame, as fast as they are read.
+    #[arg(long)]
+    pub realtime: bool,
+    /// The per-frame results (CSV) [default: DIR/replay.csv].
+    #[arg(long, value_name = "FILE.csv")]
+    pub out: Option<PathBuf>,
+    /// Overwrite the results file if it exists.
+    #[arg(long)]
+    pub force: bool,
     /// Print one JSON object instead of a readable summary.
     #[arg(long)]
     pub json: bool,

@@ -1,33 +1,69 @@
 //! `hvs detect`: the marker's points, corners and pose in one image.
 
 use std::io::Write;
+use std::path::Path;
 
 use anyhow::{Context, bail};
 use hvs_control::camera::Intrinsics;
 use hvs_control::camera_file::read_camera_calibration;
+use hvs_control::distortion::Distortion;
 use hvs_control::vision::{DetectorConfig, MarkerModel, PoseSettings, detect, solve_planar_pose};
 use nalgebra::Vector2;
 use serde_json::{Value, json};
 
-use crate::cli::DetectArgs;
+use crate::cli::{DetectArgs, NumberList};
 
-/// Runs `hvs detect`. An image that was read is a success whether or not the marker is in it.
-pub fn run(args: &DetectArgs, out: &mut dyn Write) -> anyhow::Result<()> {
-    let &[fx, fy, cx, cy] = args.intrinsics.0.as_slice() else {
-        bail!(
-            "--intrinsics needs 4 comma-separated values FX,FY,CX,CY, got {}: {:?}",
-            args.intrinsics.0.len(),
-            args.intrinsics.0
-        );
-    };
-    let marker = match &args.marker {
-        None => MarkerModel::default(),
+/// The marker of `--marker FILE.toml`, the paper's board without one.
+pub(crate) fn read_marker(path: Option<&Path>) -> anyhow::Result<MarkerModel> {
+    match path {
+        None => Ok(MarkerModel::default()),
         Some(path) => {
             let text = std::fs::read_to_string(path)
                 .with_context(|| format!("cannot read marker file {}", path.display()))?;
-            MarkerModel::from_toml(&text, &path.display().to_string())?
+            Ok(MarkerModel::from_toml(&text, &path.display().to_string())?)
         }
+    }
+}
+
+/// The camera of images of `size` named `images`: a calibration file (OpenCV YAML/JSON, ROS
+/// camera_info) replaces `--intrinsics` and brings the lens distortion, which is taken out of
+/// the detected points before the pose.
+pub(crate) fn camera_model(
+    intrinsics: &NumberList,
+    calibration: Option<&Path>,
+    (width, height): (u32, u32),
+    images: &str,
+) -> anyhow::Result<(Intrinsics, Option<Distortion>)> {
+    if let Some(path) = calibration {
+        let text = std::fs::read_to_string(path)
+            .with_context(|| format!("cannot read calibration file {}", path.display()))?;
+        let c = read_camera_calibration(&text, &path.display().to_string(), Some((width, height)))?;
+        if (c.intrinsics.width, c.intrinsics.height) != (width, height) {
+            bail!(
+                "{} is for {}x{} images, {images} is {width}x{height}",
+                path.display(),
+                c.intrinsics.width,
+                c.intrinsics.height,
+            );
+        }
+        return Ok((c.intrinsics, c.distortion));
+    }
+    let &[fx, fy, cx, cy] = intrinsics.0.as_slice() else {
+        bail!(
+            "--intrinsics needs 4 comma-separated values FX,FY,CX,CY, got {}: {:?}",
+            intrinsics.0.len(),
+            intrinsics.0
+        );
     };
+    Ok((
+        Intrinsics::new(fx, fy, cx, cy, width.max(1), height.max(1)).context("--intrinsics")?,
+        None,
+    ))
+}
+
+/// Runs `hvs detect`. An image that was read is a success whether or not the marker is in it.
+pub fn run(args: &DetectArgs, out: &mut dyn Write) -> anyhow::Result<()> {
+    let marker = read_marker(args.vision.marker.as_deref())?;
     let image = image::ImageReader::open(&args.image)
         .with_context(|| format!("cannot open image {}", args.image.display()))?
         .with_guessed_format()
@@ -36,30 +72,12 @@ pub fn run(args: &DetectArgs, out: &mut dyn Write) -> anyhow::Result<()> {
         .with_context(|| format!("cannot decode image {}", args.image.display()))?
         .to_luma8();
     let (width, height) = image.dimensions();
-    // A calibration file (OpenCV YAML/JSON, ROS camera_info) replaces --intrinsics and brings
-    // the lens distortion, which is taken out of the detected points before the pose.
-    let (k, distortion) = match &args.calibration {
-        Some(path) => {
-            let text = std::fs::read_to_string(path)
-                .with_context(|| format!("cannot read calibration file {}", path.display()))?;
-            let c =
-                read_camera_calibration(&text, &path.display().to_string(), Some((width, height)))?;
-            if (c.intrinsics.width, c.intrinsics.height) != (width, height) {
-                bail!(
-                    "{} is for {}x{} images, {} is {width}x{height}",
-                    path.display(),
-                    c.intrinsics.width,
-                    c.intrinsics.height,
-                    args.image.display()
-                );
-            }
-            (c.intrinsics, c.distortion)
-        }
-        None => (
-            Intrinsics::new(fx, fy, cx, cy, width.max(1), height.max(1)).context("--intrinsics")?,
-            None,
-        ),
-    };
+    let (k, distortion) = camera_model(
+        &args.vision.intrinsics,
+        args.vision.calibration.as_deref(),
+        (width, height),
+        &args.image.display().to_string(),
+    )?;
     let (fx, fy, cx, cy) = (k.fx, k.fy, k.cx, k.cy);
 
     let pairs = |pts: &mut dyn Iterator<Item = &Vector2<f64>>| {
@@ -83,12 +101,7 @@ pub fn run(args: &DetectArgs, out: &mut dyn Write) -> anyhow::Result<()> {
             report["layout_rms_px"] = json!(found.layout_rms_px);
             let ideal: Option<[Vector2<f64>; 4]> = match &distortion {
                 None => Some(found.points),
-                Some(d) => {
-                    let u = found.points.map(|p| d.undistort_pixel(&k, &p));
-                    u.iter()
-                        .all(Option::is_some)
-                        .then(|| u.map(|p| p.unwrap_or_default()))
-                }
+                Some(d) => d.undistort_pixels(&k, &found.points),
             };
             if let (Some(d), Some(ideal)) = (&distortion, &ideal) {
                 report["distortion_k1_k2_p1_p2_k3"] = json!(d.coefficients());

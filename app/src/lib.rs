@@ -14,7 +14,11 @@ pub mod emulate;
 pub mod frames;
 pub mod inspect;
 pub mod plots;
+pub mod record;
+pub mod replay;
 pub mod robot;
+#[cfg(feature = "rerun")]
+pub mod rrd;
 pub mod run;
 pub mod servo_camera;
 pub mod snapshot;
@@ -49,6 +53,7 @@ pub fn run(cli: &cli::Cli, out: &mut dyn Write) -> anyhow::Result<Outcome> {
     match &cli.command {
         cli::Command::Inspect(args) => done(inspect::run(args, out)),
         cli::Command::Detect(args) => done(detect::run(args, out)),
+        cli::Command::Replay(args) => done(replay::run(args, out)),
         cli::Command::Snapshot(args) => done(snapshot::run(args, out)),
         cli::Command::ServoCamera(args) => done(servo_camera::run(args, out)),
         cli::Command::Run(args) => run::run(args, out),
@@ -56,6 +61,10 @@ pub fn run(cli: &cli::Cli, out: &mut dyn Write) -> anyhow::Result<Outcome> {
         cli::Command::Batch(args) => batch::run(args, out),
         cli::Command::Merge(args) => batch::merge::run(args, out),
         cli::Command::Emulate(cli::EmulateCommand::Ur(args)) => done(emulate::run(args, out)),
+        cli::Command::Emulate(cli::EmulateCommand::Base(args)) => {
+            done(emulate::run_base(args, out))
+        }
+        cli::Command::Camera(cli::CameraCommand::Record(args)) => done(record::run(args, out)),
         cli::Command::Robot(args) => robot::run(args, out),
         cli::Command::Calibrate(cli::CalibrateCommand::Collect(args)) => {
             let scenario = snapshot::load_scenario(args.sim.as_ref().and_then(|s| s.as_deref()))?;

@@ -61,17 +61,50 @@ pub fn progress_bar(scenario: &Scenario, label: &str) -> ProgressBar {
     bar
 }
 
+/// Watches an episode period by period (`hvs run --rrd` records it).
+pub trait EpisodeObserver {
+    /// Whether it needs the camera's colour frames ([`hvs_sim::SimCamera::last_rgb`]).
+    fn wants_colour(&self) -> bool;
+    /// Before the first period.
+    fn start(&mut self, episode: &Episode) -> anyhow::Result<()>;
+    /// Before each period, and once after the last: the world at its time.
+    fn world(&mut self, episode: &Episode) -> anyhow::Result<()>;
+    /// After each period.
+    fn period(&mut self, episode: &Episode) -> anyhow::Result<()>;
+}
+
 /// Runs one episode to its end, updating `bar` and writing frames into `frames` if given.
 pub fn run_episode(
     scenario: &Scenario,
     options: EpisodeOptions,
     bar: &ProgressBar,
+    frames: Option<&mut FrameWriter>,
+) -> anyhow::Result<EpisodeResult> {
+    run_episode_observed(scenario, options, bar, frames, None)
+}
+
+/// As [`run_episode`], with `observer` watching every period.
+pub fn run_episode_observed(
+    scenario: &Scenario,
+    options: EpisodeOptions,
+    bar: &ProgressBar,
     mut frames: Option<&mut FrameWriter>,
+    mut observer: Option<&mut dyn EpisodeObserver>,
 ) -> anyhow::Result<EpisodeResult> {
     let mut episode = Episode::new(scenario, options)?;
-    episode.camera_mut().keep_colour(frames.is_some());
+    let colour = frames.is_some() || observer.as_ref().is_some_and(|o| o.wants_colour());
+    episode.camera_mut().keep_colour(colour);
+    if let Some(o) = observer.as_deref_mut() {
+        o.start(&episode)?;
+    }
     while !episode.is_finished() {
+        if let Some(o) = observer.as_deref_mut() {
+            o.world(&episode)?;
+        }
         let rendered = episode.step()?;
+        if let Some(o) = observer.as_deref_mut() {
+            o.period(&episode)?;
+        }
         let n = episode.samples().len();
         if let Some(s) = episode.samples().last() {
             let message = format!(
@@ -90,11 +123,15 @@ pub fn run_episode(
                 bar.set_message(message);
             }
         }
-        if let (Some(writer), true) = (frames.as_deref_mut(), rendered)
+        if let (Some(writer), true, Some(s)) =
+            (frames.as_deref_mut(), rendered, episode.samples().last())
             && let Some(rgb) = episode.camera().last_rgb()
         {
-            writer.write(n - 1, rgb)?;
+            writer.write(n - 1, s.t, rgb)?;
         }
+    }
+    if let Some(o) = observer {
+        o.world(&episode)?;
     }
     bar.finish();
     Ok(episode.finish())
@@ -135,6 +172,15 @@ pub fn run(args: &RunArgs, out: &mut dyn Write) -> anyhow::Result<Outcome> {
         .out
         .clone()
         .unwrap_or_else(|| PathBuf::from("out").join(method.name()));
+    if let Some(rrd) = &args.rrd {
+        if !cfg!(feature = "rerun") {
+            anyhow::bail!(
+                "--rrd: this hvs was built without Rerun recordings; build it with \
+                 `cargo build --release -p hvs --features rerun`"
+            );
+        }
+        check_new_file(rrd, args.force)?;
+    }
     prepare_dir(&dir, &RUN_FILES, args.force)?;
     let mut frames = match &args.frames {
         Some(d) => Some(FrameWriter::create(d, args.force)?),
@@ -156,9 +202,33 @@ pub fn run(args: &RunArgs, out: &mut dyn Write) -> anyhow::Result<Outcome> {
         dir.display()
     )?;
     let bar = progress_bar(&scenario, method.name());
-    let result = run_episode(&scenario, options, &bar, frames.as_mut())?;
+    #[cfg(feature = "rerun")]
+    let mut recorder = match &args.rrd {
+        Some(path) => {
+            let title = format!("{method} on {}", scenario.name);
+            Some(crate::rrd::RrdRecorder::create(path, args.force, &title)?)
+        }
+        None => None,
+    };
+    #[cfg(feature = "rerun")]
+    let observer = recorder.as_mut().map(|r| r as &mut dyn EpisodeObserver);
+    #[cfg(not(feature = "rerun"))]
+    let observer = None;
+    let result = run_episode_observed(&scenario, options, &bar, frames.as_mut(), observer)?;
     write_outputs(&dir, &scenario, &result, options)?;
     write_result(out, &result, &dir, frames.as_ref())?;
+    #[cfg(feature = "rerun")]
+    if let Some(recorder) = recorder {
+        let r = recorder.finish(&result)?;
+        writeln!(
+            out,
+            "  recorded {} ({:.1} MB: {} periods, {} frames)",
+            r.path.display(),
+            r.bytes as f64 / 1e6,
+            r.periods,
+            r.frames
+        )?;
+    }
     Ok(if succeeded(&result) {
         Outcome::Success
     } else {

@@ -489,3 +489,104 @@ fn detect_takes_the_lens_out_with_a_calibration_file() {
     ]);
     assert_clean_error(&o, "`camera_matrix` must be 3x3, got 3 values");
 }
+
+/// `hvs replay` on a recording made of the committed vision images (OpenCV-made, with ground
+/// truth): the marker tracked from frame to frame, its pose, the frame without a marker reported
+/// with its reason; a bad recording and an existing results file are refused.
+#[test]
+fn replay_reruns_the_vision_on_a_recorded_frame_directory() {
+    let dir = temp_dir("replay");
+    let frames = [
+        ("clean_1.0m_frontal", 4.0),
+        ("clean_1.0m_frontal", 4.1),
+        ("neg_clutter_no_marker", 4.2),
+        ("clean_1.0m_frontal", 4.3),
+    ];
+    let mut index = String::from("file,stamp_s\n");
+    for (j, (name, stamp)) in frames.iter().enumerate() {
+        let file = format!("frame_{j:06}.png");
+        std::fs::copy(image_path(name), dir.join(&file)).unwrap();
+        index.push_str(&format!("{file},{stamp}\n"));
+    }
+    std::fs::write(dir.join("frames.csv"), &index).unwrap();
+    let d = dir.to_str().unwrap();
+
+    let o = hvs(&["replay", d, "--json"]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let s: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    assert_eq!(s["replayed"], 4);
+    assert_eq!(s["found"], 3, "{s}");
+    // The repeated frames, after a hit and after the miss, from the prediction; the miss
+    // searched the region and then the whole frame.
+    assert_eq!(s["searches"]["prediction"], 2, "{s}");
+    assert_eq!(s["searches"]["full_frame_after_region"], 1, "{s}");
+    assert!((s["duration_s"].as_f64().unwrap() - 0.3).abs() < 1e-9);
+    assert!(
+        (s["first_miss"]["stamp_s"].as_f64().unwrap() - 0.2).abs() < 1e-9,
+        "{s}"
+    );
+    assert!(!s["first_miss"]["reason"].as_str().unwrap().is_empty());
+    let csv = std::fs::read_to_string(dir.join("replay.csv")).unwrap();
+    let rows: Vec<Vec<&str>> = csv
+        .lines()
+        .skip(1)
+        .map(|l| l.split(',').collect())
+        .collect();
+    assert_eq!(rows.len(), 4);
+    // The marker 1.0 m in front, frontal: tz of camera_from_marker (column 14).
+    let tz: f64 = rows[0][14].parse().unwrap();
+    assert!((tz - 1.0).abs() < 0.005, "tz {tz}");
+    assert_eq!(rows[2][2], "0");
+
+    // The results file is not replaced unasked; a missing index and bad stamps are named.
+    assert_clean_error(&hvs(&["replay", d]), "exists; pass --force");
+    assert!(hvs(&["replay", d, "--force"]).status.success());
+    std::fs::write(dir.join("frames.csv"), index.replace("4.1", "soon")).unwrap();
+    assert_clean_error(
+        &hvs(&["replay", d, "--force"]),
+        "frames.csv:3: stamp `soon`",
+    );
+    std::fs::remove_file(dir.join("frames.csv")).unwrap();
+    assert_clean_error(
+        &hvs(&["replay", d, "--force"]),
+        "needs a `frames.csv` index",
+    );
+    std::fs::remove_dir_all(&dir).unwrap();
+}
+
+/// `hvs camera record` names what is wrong before anything is written: no such device, a file
+/// that is not a camera (`/dev/null` answers the capability query with ENOTTY), bad settings.
+#[test]
+fn camera_record_refuses_what_is_not_a_camera() {
+    let dir = temp_dir("record");
+    let frames = dir.join("frames");
+    let f = frames.to_str().unwrap();
+    let record = |extra: &[&str]| {
+        let mut args = vec!["camera", "record", "--frames", f];
+        args.extend_from_slice(extra);
+        hvs(&args)
+    };
+    assert_clean_error(
+        &record(&["--device", "/dev/video-hvs-none"]),
+        "ls /dev/video*",
+    );
+    assert_clean_error(
+        &record(&["--device", "/dev/null"]),
+        "/dev/null is not a V4L2 video capture device",
+    );
+    assert_clean_error(&record(&["--size", "1280"]), "expected WIDTHxHEIGHT");
+    assert_clean_error(
+        &record(&["--format", "h264"]),
+        "expected yuyv, uyvy, mjpeg or grey",
+    );
+    assert_clean_error(
+        &record(&["--duration", "0"]),
+        "--duration must be a positive",
+    );
+    assert_clean_error(
+        &record(&["--size", "1281x720", "--left-eye"]),
+        "--left-eye needs an even width",
+    );
+    assert!(!frames.exists(), "nothing written");
+    std::fs::remove_dir_all(&dir).unwrap();
+}

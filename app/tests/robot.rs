@@ -1,8 +1,9 @@
 //! `hvs robot` against the UR controller emulator whose arm is the simulator's UR5, over real
 //! RTDE and secondary-interface sockets on loopback: the hardware-in-the-loop episode, every
 //! safety stop with its measured time from the fault to the zero command, the dry run, and bad
-//! input. The runs are real time, so the tests take turns (one lock), to keep their timing
-//! apart on a small machine.
+//! input; the episode with the base over ROS 2 too (the base emulator's simulated base, on
+//! loopback), and a dead ROS 2 base. The runs are real time, so the tests take turns (one
+//! lock), to keep their timing apart on a small machine.
 #![allow(missing_docs, clippy::unwrap_used)]
 
 use std::path::{Path, PathBuf};
@@ -11,9 +12,14 @@ use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::{Arc, Mutex, MutexGuard};
 use std::time::{Duration, Instant};
 
-use hvs::emulate::SimArm;
+use hvs::emulate::{SimArm, SimBase};
 use hvs::robot::{RobotRun, RobotSession, SessionOptions, StopKind, config};
 use hvs_hardware::emulator::{ArmReading, EmulatedArm, EmulatorConfig, EmulatorEvent, UrEmulator};
+use hvs_hardware::ros2::msg::{Image, ImageData, Twist};
+use hvs_hardware::ros2::{
+    BaseEmulator, BaseEmulatorConfig, Delivery, ImagePublisher, ImagePublisherConfig, Listener,
+    NodeConfig, Qos, RosNode,
+};
 use hvs_hardware::rtde::ControllerVersion;
 use hvs_hardware::ur::{MODE_REGISTER, MODE_SPEEDJ, MODE_STOP, SafetyMode};
 use hvs_sim::{Method, Scenario};
@@ -722,4 +728,406 @@ fn the_emulator_binary_serves_a_dry_run_of_the_robot_binary() {
         rows.iter().all(|r| r.split(',').nth(2) == Some("1")),
         "{csv}"
     );
+}
+
+/// robot.toml lines for a ROS 2 base on `domain`, on loopback.
+fn ros2_base(domain: u16) -> String {
+    format!("[base]\nsource = \"ros2\"\ndomain_id = {domain}\nloopback = true\n")
+}
+
+/// The simulator's base behind a ROS 2 base emulator on `domain` (loopback), from `scenario`'s
+/// start pose: what `hvs emulate base --sim` runs.
+fn base_emulator(domain: u16, scenario: &Scenario) -> (RosNode, BaseEmulator) {
+    let node = RosNode::new(
+        &NodeConfig::loopback()
+            .with_domain(domain)
+            .with_name("base_emulator"),
+    )
+    .unwrap();
+    let base = Box::new(SimBase::new(scenario).unwrap());
+    let emulator =
+        BaseEmulator::start_with_base(&node, &BaseEmulatorConfig::default(), base).unwrap();
+    (node, emulator)
+}
+
+#[test]
+fn the_hil_episode_grasps_with_the_base_over_ros2() {
+    let _serial = serial();
+    let dir = temp("hil-ros2");
+    let emulator = emulator_with(&paper(), None);
+    let (_node, base) = base_emulator(61, &paper());
+    let path = robot_toml(&dir, &emulator, &ros2_base(61));
+    let (session, _) = connect(&path, false, None);
+    let run = session.run(&mut |_| {});
+    let r = &run.result;
+    let twists = base.twists();
+    let moving = twists.iter().filter(|t| !t.is_zero()).count();
+    let summary = hvs::robot::robot_summary(&run);
+    println!(
+        "HIL ros2: {}",
+        serde_json::to_string_pretty(&summary).unwrap()
+    );
+    println!(
+        "HIL ros2: grasp pose after {:?} s, {} periods; bottle grasped {} held {}; {} Twists \
+         received ({moving} moving), {} odometry sent, {} received; base mirror error max {:.4} m",
+        r.grasp_pose_secs,
+        r.iterations,
+        r.grasped,
+        r.gripper_holding,
+        twists.len(),
+        base.odometry_sent(),
+        run.tracking.odometry_received,
+        run.tracking.base_mirror_error_max_m
+    );
+    assert_eq!(run.stop.kind, StopKind::Finished, "{}", run.stop.reason);
+    assert!(
+        r.converged && r.grasped && r.gripper_holding,
+        "{:?}",
+        r.failure
+    );
+    let grasp = r.grasp_pose_secs.unwrap();
+    assert!((25.0..40.0).contains(&grasp), "{grasp} s");
+    // Every period's base command went over DDS, and the base moved as they said.
+    let commanded = run.periods.iter().filter(|p| p.base.is_some()).count();
+    assert!(
+        moving > 100 && twists.len() >= commanded,
+        "{moving} moving of {} for {commanded}",
+        twists.len()
+    );
+    let start = paper().base();
+    let reading = base.reading().unwrap();
+    let driven = (reading.pose.x - start.x).hypot(reading.pose.y - start.y);
+    assert!(driven > 0.1, "the base drove {driven} m");
+    // Unmirrored, the local base would stay at its start, `driven` away (12.5 mm measured on a
+    // quiet machine, 25 mm with a period overrun on a loaded one).
+    assert!(
+        run.tracking.base_mirror_error_max_m < 0.05,
+        "the local base mirrors the odometry: {:?}",
+        run.tracking
+    );
+    assert!(
+        twists.last().unwrap().is_zero(),
+        "the base was left at rest"
+    );
+    emulator.shutdown();
+}
+
+/// The Twists heard, and when.
+type TwistLog = Arc<Mutex<Vec<(Twist, Instant)>>>;
+
+/// `cmd_vel` as a third node hears it.
+fn twist_recorder(domain: u16) -> (RosNode, Listener, TwistLog) {
+    let node = RosNode::new(
+        &NodeConfig::loopback()
+            .with_domain(domain)
+            .with_name("recorder"),
+    )
+    .unwrap();
+    let log: TwistLog = Arc::default();
+    let sink = log.clone();
+    let listener = node
+        .listen::<Twist, _>(
+            "cmd_vel",
+            &Qos::ROS_DEFAULT,
+            Duration::from_millis(20),
+            move |d| {
+                if let Delivery::Sample(t, at) = d {
+                    sink.lock().unwrap().push((t, at));
+                }
+            },
+        )
+        .unwrap();
+    (node, listener, log)
+}
+
+#[test]
+fn a_dead_ros2_base_stops_the_robot_with_a_zero_twist() {
+    let _serial = serial();
+    let dir = temp("ros2-dead");
+    let emulator = emulator_with(&paper(), None);
+    let domain = 62;
+    // `hvs emulate base --sim` as its own process, killed mid-run.
+    let mut child = Command::new(env!("CARGO_BIN_EXE_hvs"))
+        .args(["emulate", "base", "--sim", "--loopback", "--domain", "62"])
+        .stdout(std::process::Stdio::piped())
+        .spawn()
+        .unwrap();
+    let mut line = String::new();
+    std::io::BufRead::read_line(
+        &mut std::io::BufReader::new(child.stdout.take().unwrap()),
+        &mut line,
+    )
+    .unwrap();
+    println!("{}", line.trim_end());
+    assert!(
+        line.starts_with("hvs emulate base: ROS domain 62 on 127.0.0.1"),
+        "{line}"
+    );
+    let (_recorder_node, _recorder, twists) = twist_recorder(domain);
+    let (session, _) = connect(
+        &robot_toml(&dir, &emulator, &ros2_base(domain)),
+        false,
+        None,
+    );
+    let (run, killed) = std::thread::scope(|s| {
+        let running = s.spawn(move || session.run(&mut |_| {}));
+        std::thread::sleep(Duration::from_secs(3));
+        assert_eq!(
+            mode(&emulator),
+            Some(MODE_SPEEDJ),
+            "servoing before the fault"
+        );
+        let moving = twists
+            .lock()
+            .unwrap()
+            .iter()
+            .filter(|(t, _)| t.linear.x != 0.0 || t.angular.z != 0.0)
+            .count();
+        assert!(moving > 5, "{moving} moving Twists before the fault");
+        child.kill().unwrap();
+        let killed = Instant::now();
+        (running.join().unwrap(), killed)
+    });
+    let _ = child.wait();
+    let zeroed = run.stop.zeroed_at.unwrap();
+    println!(
+        "dead ROS 2 base: stopped {:?} at {:.3} s: {}; kill to zero commands {:.1} ms \
+         (detection to zero {:.3} ms)",
+        run.stop.kind,
+        run.stop.t_s,
+        run.stop.reason,
+        (zeroed - killed).as_secs_f64() * 1e3,
+        run.stop.detect_to_zero_ms
+    );
+    assert_eq!(
+        run.stop.kind,
+        StopKind::StaleOdometry,
+        "{}",
+        run.stop.reason
+    );
+    assert!(run.stop.reason.contains("odometry"), "{}", run.stop.reason);
+    assert!(run.stop.base_zeroed && run.stop.arm_stop_sent);
+    // Stale 0.2 s after the last odometry, seen within a 10 ms slice.
+    assert!(
+        zeroed - killed < Duration::from_millis(300),
+        "{:?}",
+        zeroed - killed
+    );
+    let heard = poll(Duration::from_secs(1), || {
+        let log = twists.lock().unwrap();
+        log.last()
+            .filter(|(t, at)| *at > killed && t.linear.x == 0.0 && t.angular.z == 0.0)
+            .map(|(_, at)| *at)
+    })
+    .expect("the last Twist on cmd_vel is a zero");
+    println!(
+        "dead ROS 2 base: zero Twist heard on cmd_vel {:.1} ms after the kill",
+        (heard - killed).as_secs_f64() * 1e3
+    );
+    assert_eq!(mode(&emulator), Some(MODE_STOP));
+    emulator.shutdown();
+}
+
+#[test]
+fn the_hil_episode_grasps_with_the_base_and_the_camera_over_ros2() {
+    let _serial = serial();
+    let dir = temp("hil-ros2-camera");
+    let emulator = emulator_with(&paper(), None);
+    let (_node, base) = base_emulator(63, &paper());
+    // The local renderer's frames go out as sensor_msgs/Image (mono8, 1280x720) and the loop
+    // reads them back over DDS.
+    let extra = format!("{}{}", ros2_base(63), ros2_camera(63));
+    let path = robot_toml(&dir, &emulator, &extra);
+    let (session, _) = connect(&path, false, None);
+    let run = session.run(&mut |_| {});
+    let r = &run.result;
+    let summary = hvs::robot::robot_summary(&run);
+    println!(
+        "HIL ros2 camera: {}",
+        serde_json::to_string_pretty(&summary["latency_ms"]).unwrap()
+    );
+    println!(
+        "HIL ros2 camera: grasp pose after {:?} s, {} periods; bottle grasped {} held {}; \
+         stop {:?}: {}; {} Twists received",
+        r.grasp_pose_secs,
+        r.iterations,
+        r.grasped,
+        r.gripper_holding,
+        run.stop.kind,
+        run.stop.reason,
+        base.twists().len()
+    );
+    assert_eq!(run.stop.kind, StopKind::Finished, "{}", run.stop.reason);
+    assert!(
+        r.converged && r.grasped && r.gripper_holding,
+        "{:?}",
+        r.failure
+    );
+    let grasp = r.grasp_pose_secs.unwrap();
+    assert!((25.0..40.0).contains(&grasp), "{grasp} s");
+    emulator.shutdown();
+}
+
+/// robot.toml lines for the camera over ROS 2 on `domain`, the local renderer's frames published
+/// on `hvs_test/image_raw` and read back.
+fn ros2_camera(domain: u16) -> String {
+    format!(
+        "[camera]\nsource = {{ ros2 = \"hvs_test/image_raw\" }}\ndomain_id = {domain}\n\
+         loopback = true\nqos = \"reliable\"\npublish_sim = true\n"
+    )
+}
+
+#[test]
+fn stale_frames_over_ros2_stop_the_robot() {
+    let _serial = serial();
+    let dir = temp("ros2-stale-frame");
+    // The renderer's frames stop at 2 s: nothing more is published.
+    std::fs::write(dir.join("scene.toml"), "[camera]\nfails_at_s = 2.0\n").unwrap();
+    let emulator = emulator_with(&paper(), None);
+    let extra = format!("[scene]\nscenario = \"scene.toml\"\n{}", ros2_camera(64));
+    let (session, _) = connect(&robot_toml(&dir, &emulator, &extra), false, None);
+    let run = session.run(&mut |_| {});
+    println!(
+        "stale frame over ROS 2: stopped {:?} at {:.3} s: {}; zero {:.3} ms after",
+        run.stop.kind, run.stop.t_s, run.stop.reason, run.stop.detect_to_zero_ms
+    );
+    assert_eq!(run.stop.kind, StopKind::StaleFrame, "{}", run.stop.reason);
+    assert!(
+        run.stop.reason.starts_with("ROS 2 camera"),
+        "{}",
+        run.stop.reason
+    );
+    // The last frame arrives just after 1.9 s; older than two periods from 2.1 s on.
+    assert!((2.1..2.35).contains(&run.stop.t_s), "{}", run.stop.t_s);
+    assert!(run.stop.arm_stop_sent);
+    assert_eq!(mode(&emulator), Some(MODE_STOP));
+    emulator.shutdown();
+}
+
+#[test]
+fn a_malformed_image_over_ros2_stops_the_robot() {
+    let _serial = serial();
+    let dir = temp("ros2-malformed");
+    let emulator = emulator_with(&paper(), None);
+    let (session, _) = connect(&robot_toml(&dir, &emulator, &ros2_camera(65)), false, None);
+    // Another publisher on the topic, sending one image whose data is a byte short.
+    let node = RosNode::new(
+        &NodeConfig::loopback()
+            .with_domain(65)
+            .with_name("bad_camera"),
+    )
+    .unwrap();
+    let config = ImagePublisherConfig {
+        topic: "hvs_test/image_raw".into(),
+        qos: Qos::ROS_DEFAULT,
+        ..ImagePublisherConfig::default()
+    };
+    let publisher = ImagePublisher::new(&node, &config).unwrap();
+    let (run, sent) = std::thread::scope(|s| {
+        let running = s.spawn(move || session.run(&mut |_| {}));
+        std::thread::sleep(Duration::from_secs(2));
+        assert_eq!(
+            mode(&emulator),
+            Some(MODE_SPEEDJ),
+            "servoing before the fault"
+        );
+        let bad = Image {
+            width: 1280,
+            height: 720,
+            encoding: "mono8".into(),
+            step: 1280,
+            data: ImageData(vec![0; 1280 * 720 - 1]),
+            ..Image::default()
+        };
+        publisher.publish(bad).unwrap();
+        let sent = Instant::now();
+        (running.join().unwrap(), sent)
+    });
+    let zeroed = run.stop.zeroed_at.unwrap();
+    println!(
+        "malformed image over ROS 2: stopped {:?} at {:.3} s: {}; publish to zero commands \
+         {:.1} ms",
+        run.stop.kind,
+        run.stop.t_s,
+        run.stop.reason,
+        (zeroed - sent).as_secs_f64() * 1e3
+    );
+    assert_eq!(run.stop.kind, StopKind::DeviceError, "{}", run.stop.reason);
+    assert!(
+        run.stop.reason.contains("data has 921599 bytes"),
+        "{}",
+        run.stop.reason
+    );
+    // Seen at the next period's frame at the latest.
+    assert!(
+        zeroed - sent < Duration::from_millis(250),
+        "{:?}",
+        zeroed - sent
+    );
+    assert_eq!(mode(&emulator), Some(MODE_STOP));
+    emulator.shutdown();
+}
+
+#[test]
+fn a_dry_run_replays_recorded_frames() {
+    let _serial = serial();
+    let dir = temp("frames");
+    // The paper episode's frames, as `hvs run --frames` records them.
+    let recorded = Command::new(env!("CARGO_BIN_EXE_hvs"))
+        .args(["run", "--out"])
+        .arg(dir.join("run"))
+        .arg("--frames")
+        .arg(dir.join("frames"))
+        .output()
+        .unwrap();
+    assert!(
+        recorded.status.success(),
+        "{}",
+        String::from_utf8_lossy(&recorded.stderr)
+    );
+    let emulator = emulator_with(&paper(), None);
+    let extra = "[camera]\nsource = { frames = \"frames\" }\n";
+    let path = robot_toml(&dir, &emulator, extra);
+    // Live runs on a recording are refused: it does not see the arm move.
+    let loaded = config::load(&path, None).unwrap();
+    let options = SessionOptions {
+        method: Method::Hvs,
+        dry_run: false,
+        speed_scale: 1.0,
+        duration_s: None,
+        keep_colour: false,
+    };
+    let e = RobotSession::connect(&loaded, options, Arc::new(AtomicBool::new(false)))
+        .unwrap_err()
+        .to_string();
+    assert!(e.contains("only with --dry-run"), "{e}");
+    let (session, _) = connect(&path, true, Some(5.0));
+    let run = session.run(&mut |_| {});
+    let samples = &run.result.samples;
+    let seen = samples.iter().filter(|s| s.marker_visible).count();
+    let commanded = run
+        .periods
+        .iter()
+        .filter(|p| p.qd.is_some_and(|qd| qd.iter().any(|v| v.abs() > 1e-3)))
+        .count();
+    println!(
+        "frames replay: stopped {:?} at {:.3} s: {}; marker seen in {seen} of {} periods, {commanded} \
+         moving arm commands logged (none sent)",
+        run.stop.kind,
+        run.stop.t_s,
+        run.stop.reason,
+        samples.len()
+    );
+    assert_eq!(run.stop.kind, StopKind::Duration, "{}", run.stop.reason);
+    assert!(
+        seen * 10 >= samples.len() * 9 && samples.len() >= 45,
+        "{seen} of {}",
+        samples.len()
+    );
+    assert!(commanded >= 40, "{commanded}");
+    assert!(
+        run.periods.iter().all(|p| p.sequence.is_none()),
+        "a dry run sends nothing"
+    );
+    emulator.shutdown();
 }

@@ -113,6 +113,20 @@ impl Distortion {
             .map(|p| k.denormalize(&p))
     }
 
+    /// The ideal pinhole pixels of distorted pixels; `None` when one lies where the lens model
+    /// does not invert.
+    pub fn undistort_pixels<const N: usize>(
+        &self,
+        k: &Intrinsics,
+        pixels: &[Vector2<f64>; N],
+    ) -> Option<[Vector2<f64>; N]> {
+        let ideal = pixels.map(|p| self.undistort_pixel(k, &p));
+        ideal
+            .iter()
+            .all(Option::is_some)
+            .then(|| ideal.map(|p| p.unwrap_or_default()))
+    }
+
     /// The distorted pixel of an ideal pinhole pixel.
     pub fn distort_pixel(&self, k: &Intrinsics, pixel: &Vector2<f64>) -> Vector2<f64> {
         k.denormalize(&self.distort(&k.normalize(pixel)))

@@ -1,7 +1,8 @@
-//! The error types of hvs-hardware: [`ProtocolError`] for bytes that are not valid RTDE, and
-//! [`Error`] for everything a driver or the emulator can meet (network, controller, safety).
+//! The error types of hvs-hardware: [`ProtocolError`] for bytes that are not valid RTDE,
+//! [`ImageError`] for a `sensor_msgs/Image` that does not decode, and [`Error`] for everything
+//! a driver or an emulator can meet (network, controller, safety, DDS topics).
 //!
-//! Both are `Clone` and `PartialEq` (I/O errors are kept as their kind and message), so the
+//! All are `Clone` and `PartialEq` (I/O errors are kept as their kind and message), so the
 //! receive thread can hand the same error to every reader and tests can compare them.
 
 use std::io;
@@ -133,7 +134,61 @@ pub enum ProtocolError {
     },
 }
 
-/// Everything that can go wrong talking to a UR controller (or emulating one).
+/// A `sensor_msgs/Image` that cannot be turned into a grey image. Received images never panic:
+/// they end up here.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+#[non_exhaustive]
+pub enum ImageError {
+    /// An encoding the decoder does not read.
+    #[error(
+        "unsupported image encoding `{encoding}` (supported: rgb8, bgr8, mono8, yuv422 (UYVY), yuv422_yuy2 (YUYV))"
+    )]
+    UnknownEncoding {
+        /// The encoding as sent.
+        encoding: String,
+    },
+    /// A 4:2:2 encoding asked of an image with an odd width (the pixel pairs would not close).
+    #[error("cannot encode a {width}-pixel-wide image as {encoding}: 4:2:2 needs an even width")]
+    OddWidth {
+        /// The encoding.
+        encoding: &'static str,
+        /// The image's width.
+        width: u32,
+    },
+    /// The pixels do not decode: an empty image, a step shorter than a row, an odd width in a
+    /// 4:2:2 encoding.
+    #[error(transparent)]
+    Decode(#[from] crate::camera::decode::DecodeError),
+    /// A data length other than step times height.
+    #[error("data has {actual} bytes, step {step} x height {height} = {expected}")]
+    DataLength {
+        /// Step times height.
+        expected: u64,
+        /// Bytes in `data`.
+        actual: usize,
+        /// The step field.
+        step: u32,
+        /// The height field.
+        height: u32,
+    },
+    /// An image of another size than the camera's intrinsics.
+    #[error(
+        "image is {width}x{height}, the camera's intrinsics are for {expected_width}x{expected_height}"
+    )]
+    SizeMismatch {
+        /// The intrinsics' width.
+        expected_width: u32,
+        /// The intrinsics' height.
+        expected_height: u32,
+        /// The image's width.
+        width: u32,
+        /// The image's height.
+        height: u32,
+    },
+}
+
+/// Everything that can go wrong talking to a UR controller or a ROS 2 robot over DDS (or
+/// emulating one).
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 #[non_exhaustive]
 pub enum Error {
@@ -314,6 +369,77 @@ pub enum Error {
     /// The driver was closed.
     #[error("the driver is closed")]
     Closed,
+    /// A DDS entity (participant, topic, reader, writer) could not be made.
+    #[error("DDS: cannot create {what}: {message}")]
+    DdsCreate {
+        /// What was being made (`"participant on domain 0"`, `"writer for rt/cmd_vel"`).
+        what: String,
+        /// What DDS said.
+        message: String,
+    },
+    /// A message could not be sent.
+    #[error("{topic}: cannot publish: {message}")]
+    Publish {
+        /// The ROS topic.
+        topic: String,
+        /// What DDS said (for a reliable writer whose readers do not acknowledge: the
+        /// send window stayed full for the publish time-out).
+        message: String,
+    },
+    /// A received sample that does not decode as the topic's type (truncated CDR, bad UTF-8).
+    #[error("{topic}: cannot decode a sample: {message}")]
+    Decode {
+        /// The ROS topic.
+        topic: String,
+        /// What the decoder said.
+        message: String,
+    },
+    /// Nothing has been received on a topic yet, for longer than its stale age.
+    #[error(
+        "{topic}: no {what} received in {waited_ms} ms (is the publisher running, on ROS domain {domain_id}?)"
+    )]
+    NoMessage {
+        /// The ROS topic.
+        topic: String,
+        /// What was awaited (`"odometry"`, `"image"`).
+        what: &'static str,
+        /// Time since the subscription was made.
+        waited_ms: u64,
+        /// The domain listened on.
+        domain_id: u16,
+    },
+    /// The newest message on a topic is too old: the publisher or the network has stalled.
+    #[error(
+        "{topic}: {what} is stale: the newest arrived {age_ms:.1} ms ago (limit {limit_ms:.1} ms)"
+    )]
+    Stale {
+        /// The ROS topic.
+        topic: String,
+        /// What is stale (`"odometry"`, `"image"`).
+        what: &'static str,
+        /// Age of the newest message (since it was received).
+        age_ms: f64,
+        /// The limit.
+        limit_ms: f64,
+    },
+    /// A message whose content cannot be used (a non-finite pose, a zero quaternion).
+    #[error("{topic}: invalid {what}: {reason}")]
+    InvalidMessage {
+        /// The ROS topic.
+        topic: String,
+        /// What kind of message.
+        what: &'static str,
+        /// Why.
+        reason: String,
+    },
+    /// An image message that does not decode.
+    #[error("{topic}: {source}")]
+    Image {
+        /// The ROS topic.
+        topic: String,
+        /// What is wrong.
+        source: ImageError,
+    },
 }
 
 impl Error {
@@ -331,6 +457,14 @@ impl Error {
         matches!(
             self,
             Error::ConnectionLost { .. } | Error::ReadTimeout { .. } | Error::Closed
+        )
+    }
+
+    /// Whether the error is data that is too old or never came (a stalled or dead publisher).
+    pub fn is_stale(&self) -> bool {
+        matches!(
+            self,
+            Error::Stale { .. } | Error::NoMessage { .. } | Error::StaleState { .. }
         )
     }
 

@@ -36,11 +36,24 @@ pub struct SimCamera {
     /// Decides which frames are lost on the way (`[camera] drop_probability`).
     drops: crate::noise::Noise,
     sequence: u64,
-    brightness: f64,
-    contrast: f64,
+    /// Brightness and contrast as a table of the 256 grey levels (`None`: identity).
+    levels: Option<[u8; 256]>,
     keep_colour: bool,
     last_rgb: Option<image::RgbImage>,
+    /// The exposure time of `last_rgb` (s).
+    last_rgb_stamp: Option<f64>,
     noise: Option<ImageNoise>,
+}
+
+/// The grey level each level becomes with `brightness` added and `contrast` about mid-grey,
+/// rounded and clamped; `None` when that changes nothing.
+fn levels(brightness: f64, contrast: f64) -> Option<[u8; 256]> {
+    let table: [u8; 256] = std::array::from_fn(|p| {
+        (128.0 + contrast * (p as f64 - 128.0) + brightness)
+            .round()
+            .clamp(0.0, 255.0) as u8
+    });
+    (table.iter().enumerate().any(|(p, &q)| usize::from(q) != p)).then_some(table)
 }
 
 impl std::fmt::Debug for SimCamera {
@@ -94,10 +107,10 @@ impl SimCamera {
             next_frame: 0,
             drops: crate::noise::Noise::new(scenario.noise.seed ^ 0x0d50_f2a3_e7c1_9b64),
             sequence: 0,
-            brightness: scenario.camera.brightness,
-            contrast: scenario.camera.contrast,
+            levels: levels(scenario.camera.brightness, scenario.camera.contrast),
             keep_colour: false,
             last_rgb: None,
+            last_rgb_stamp: None,
             noise: {
                 let n = &world.scenario().noise;
                 (n.image_std > 0.0).then(|| ImageNoise::new(n.image_std, n.seed))
@@ -111,6 +124,7 @@ impl SimCamera {
         self.keep_colour = keep;
         if !keep {
             self.last_rgb = None;
+            self.last_rgb_stamp = None;
         }
     }
 
@@ -136,13 +150,8 @@ impl SimCamera {
             frame.grey = lens.remap_grey(&frame.grey);
             frame.colour = frame.colour.map(|c| lens.remap_rgb(&c));
         }
-        if self.brightness != 0.0 || self.contrast != 1.0 {
-            let (b, c) = (self.brightness, self.contrast);
-            let adjust = |p: &mut u8| {
-                *p = (128.0 + c * (f64::from(*p) - 128.0) + b)
-                    .round()
-                    .clamp(0.0, 255.0) as u8;
-            };
+        if let Some(levels) = &self.levels {
+            let adjust = |p: &mut u8| *p = levels[usize::from(*p)];
             frame.grey.iter_mut().for_each(adjust);
             if let Some(rgb) = frame.colour.as_mut() {
                 rgb.iter_mut().for_each(adjust);
@@ -178,6 +187,7 @@ impl SimCamera {
             },
         ));
         self.deliver(now);
+        self.last_rgb_stamp = frame.colour.is_some().then_some(now);
         self.last_rgb = frame.colour;
         Ok(())
     }
@@ -227,6 +237,11 @@ impl SimCamera {
         self.last_rgb.as_ref()
     }
 
+    /// The exposure time (s) of [`SimCamera::last_rgb`]'s frame.
+    pub fn last_rgb_stamp(&self) -> Option<f64> {
+        self.last_rgb_stamp
+    }
+
     /// The renderer's adapter.
     pub fn adapter(&self) -> &str {
         self.renderer.adapter()
@@ -249,5 +264,21 @@ impl Camera for SimCamera {
 
     fn latest_frame(&mut self) -> hvs_control::Result<Option<Frame>> {
         Ok(self.pending.take())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::levels;
+
+    #[test]
+    fn brightness_and_contrast_levels_are_rounded_clamped_and_none_when_identity() {
+        assert!(levels(0.0, 1.0).is_none());
+        let brighter = levels(10.4, 1.0).expect("a change");
+        assert_eq!((brighter[0], brighter[100], brighter[250]), (10, 110, 255));
+        let flatter = levels(0.0, 0.5).expect("a change");
+        assert_eq!((flatter[0], flatter[128], flatter[255]), (64, 128, 192));
+        let darker = levels(-20.0, 1.2).expect("a change");
+        assert_eq!((darker[0], darker[10], darker[200]), (0, 0, 194));
     }
 }

@@ -16,6 +16,42 @@ impl SimWorld {
             .map(|&b| isometry_from_pose(self.physics.bodies[b].position()))
     }
 
+    /// The name of a body: its URDF link's, or `ground`, `board`, `table`, `bottle`.
+    pub(crate) fn body_name(&self, body: rapier3d::prelude::RigidBodyHandle) -> Option<String> {
+        let scene = [
+            ("ground", self.scene_bodies.ground),
+            ("board", self.scene_bodies.board),
+            ("table", self.scene_bodies.table),
+            ("bottle", self.bottle),
+        ];
+        if let Some((name, _)) = scene.iter().find(|(_, h)| *h == body) {
+            return Some((*name).to_owned());
+        }
+        // Several names for one body (merged links) is not a case the loader makes; take the
+        // smallest for determinism all the same.
+        self.bodies
+            .iter()
+            .filter(|(_, h)| **h == body)
+            .map(|(n, _)| n.clone())
+            .min()
+    }
+
+    /// Ground truth: the pose of the body named `name` in the world: a URDF link (as
+    /// [`SimWorld::link_pose`]) or `ground`, `board`, `table`, `bottle`.
+    pub fn body_pose(&self, name: &str) -> Option<Isometry3<f64>> {
+        let body = match name {
+            "ground" => self.scene_bodies.ground,
+            "board" => self.scene_bodies.board,
+            "table" => self.scene_bodies.table,
+            "bottle" => self.bottle,
+            link => *self.bodies.get(link)?,
+        };
+        self.physics
+            .bodies
+            .get(body)
+            .map(|b| isometry_from_pose(b.position()))
+    }
+
     /// Ground truth: the chassis (robot base frame) pose, in 3-D.
     pub fn true_world_from_base(&self) -> Isometry3<f64> {
         isometry_from_pose(self.physics.bodies[self.chassis].position())

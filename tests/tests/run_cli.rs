@@ -130,7 +130,18 @@ fn run_writes_log_summary_figures_and_frames_and_never_overwrites() {
         let img = image::open(out.join(png)).unwrap();
         assert!(img.width() >= 800, "{png}");
     }
-    assert_eq!(std::fs::read_dir(&frames).unwrap().count(), 15);
+    // 15 frames and their index (file, exposure time) for `hvs replay`.
+    let pngs = std::fs::read_dir(&frames)
+        .unwrap()
+        .filter(|e| e.as_ref().unwrap().path().extension() == Some("png".as_ref()))
+        .count();
+    assert_eq!(pngs, 15);
+    let index = std::fs::read_to_string(frames.join("frames.csv")).unwrap();
+    assert_eq!(index.lines().count(), 16, "{index}");
+    assert!(
+        index.starts_with("file,stamp_s\nframe_000000.png,0\n"),
+        "{index}"
+    );
     let frame = image::open(frames.join("frame_000000.png")).unwrap();
     assert_eq!((frame.width(), frame.height()), (1280, 720));
 

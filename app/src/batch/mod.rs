@@ -310,8 +310,10 @@ fn save_failure_frames(
     let mut period = 0;
     while !episode.is_finished() {
         let rendered = episode.step()?;
-        if rendered && let Some(rgb) = episode.camera().last_rgb() {
-            writer.write(period, rgb)?;
+        if rendered
+            && let (Some(rgb), Some(s)) = (episode.camera().last_rgb(), episode.samples().last())
+        {
+            writer.write(period, s.t, rgb)?;
         }
         period += 1;
     }
@@ -432,6 +434,7 @@ pub fn run(args: &BatchArgs, out: &mut dyn Write) -> anyhow::Result<Outcome> {
     let frames_dir = dir.join("frames");
     let (tx, rx) = mpsc::channel::<EpisodeRecord>();
     let failed_frames: Mutex<Vec<String>> = Mutex::new(Vec::new());
+    static GL_TEARDOWN: Mutex<()> = Mutex::new(());
     std::thread::scope(|scope| -> anyhow::Result<()> {
         for _ in 0..jobs.min(total.max(1)) {
             let tx = tx.clone();
@@ -461,6 +464,11 @@ pub fn run(args: &BatchArgs, out: &mut dyn Write) -> anyhow::Result<Outcome> {
                         break;
                     }
                 }
+                // The workers' GL devices are torn down one at a time: two at once, in two
+                // threads, crashed Mesa's EGL once in our tests (a double free as the batch
+                // ended).
+                let _one_at_a_time = GL_TEARDOWN.lock();
+                drop(renderer);
             });
         }
         drop(tx);

@@ -19,7 +19,7 @@ pub struct RobotConfig {
     pub arm: ArmSection,
     /// The base.
     #[serde(default)]
-    pub base: SourceSection,
+    pub base: BaseSection,
     /// The camera.
     #[serde(default)]
     pub camera: CameraSection,
@@ -72,33 +72,140 @@ fn default_watchdog_hz() -> f64 {
     10.0
 }
 
-/// Where a device's data come from.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize, Default)]
+/// Where the camera's frames come from.
+#[derive(Debug, Clone, PartialEq, Eq, Deserialize, Default)]
 #[serde(rename_all = "snake_case")]
-pub enum Source {
-    /// The simulator: the scene's scenario, the arm mirrored from the UR's measured joints.
+pub enum CameraSource {
+    /// `"sim"`: rendered from the local world (the scene's scenario, its arm mirroring the UR's
+    /// measured joints).
     #[default]
     Sim,
+    /// `{ ros2 = "TOPIC" }`: `sensor_msgs/Image` over DDS (mono8, rgb8, bgr8, yuv422,
+    /// yuv422_yuy2), decoded to grey, of the scene camera's size.
+    Ros2(String),
+    /// `{ frames = "DIR" }`: a recorded frame directory (`frames.csv` and PNGs, as `hvs run
+    /// --frames` and `hvs camera record` write) played back at its recorded rate, relative to
+    /// robot.toml; dry runs only (a recording does not see the arm move).
+    Frames(PathBuf),
+}
+
+/// Where the base is.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize, Default)]
+#[serde(rename_all = "snake_case")]
+pub enum BaseSource {
+    /// The local simulator's base (the scene's scenario).
+    #[default]
+    Sim,
+    /// A ROS 2 base over DDS: `geometry_msgs/Twist` out on `cmd_vel`, `nav_msgs/Odometry` in on
+    /// `odom`; the local simulator's base mirrors its odometry.
+    Ros2,
+}
+
+/// A topic's delivery guarantee.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize, Default)]
+#[serde(rename_all = "snake_case")]
+pub enum QosReliability {
+    /// Lost samples are resent (ROS 2's default).
+    #[default]
+    Reliable,
+    /// Samples may be lost (a best-effort reader also hears reliable writers).
+    BestEffort,
+}
+
+impl QosReliability {
+    /// The driver's QoS: this reliability, volatile, keep last 10.
+    pub fn qos(self) -> hvs_hardware::ros2::Qos {
+        hvs_hardware::ros2::Qos {
+            reliability: match self {
+                Self::Reliable => hvs_hardware::ros2::Reliability::Reliable,
+                Self::BestEffort => hvs_hardware::ros2::Reliability::BestEffort,
+            },
+            ..hvs_hardware::ros2::Qos::ROS_DEFAULT
+        }
+    }
 }
 
 /// `[base]`.
-#[derive(Debug, Clone, PartialEq, Deserialize, Default)]
-#[serde(deny_unknown_fields)]
-pub struct SourceSection {
-    /// `"sim"` (default; a ROS 2 base comes in a later version).
-    #[serde(default)]
-    pub source: Source,
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct BaseSection {
+    /// `"sim"` (default) or `"ros2"`.
+    pub source: BaseSource,
+    /// With `ros2`: the ROS domain (`ROS_DOMAIN_ID`, 0 to 232) (default: 0).
+    pub domain_id: u16,
+    /// With `ros2`: the Twist topic (default: `"cmd_vel"`).
+    pub cmd_vel: String,
+    /// With `ros2`: the odometry topic (default: `"odom"`).
+    pub odom: String,
+    /// With `ros2`: `cmd_vel`'s reliability (default: reliable, as `diff_drive_controller`
+    /// subscribes).
+    pub cmd_vel_qos: QosReliability,
+    /// With `ros2`: `odom`'s reliability (default: reliable; `best_effort` hears either kind of
+    /// publisher).
+    pub odom_qos: QosReliability,
+    /// With `ros2`: odometry older than this stops the robot (s) (default: 0.2).
+    pub stale_odometry_s: f64,
+    /// With `ros2`: talk DDS on 127.0.0.1 only (an emulator on this computer) (default: false,
+    /// every interface).
+    pub loopback: bool,
+}
+
+impl Default for BaseSection {
+    fn default() -> Self {
+        Self {
+            source: BaseSource::Sim,
+            domain_id: 0,
+            cmd_vel: "cmd_vel".into(),
+            odom: "odom".into(),
+            cmd_vel_qos: QosReliability::Reliable,
+            odom_qos: QosReliability::Reliable,
+            stale_odometry_s: 0.2,
+            loopback: false,
+        }
+    }
 }
 
 /// `[camera]`.
-#[derive(Debug, Clone, PartialEq, Deserialize, Default)]
+#[derive(Debug, Clone, PartialEq, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct CameraSection {
-    /// `"sim"` (default; real cameras come in a later version).
+    /// `"sim"` (default) or `{ ros2 = "TOPIC" }`.
     #[serde(default)]
-    pub source: Source,
+    pub source: CameraSource,
+    /// With `ros2`: the ROS domain (default: 0).
+    #[serde(default)]
+    pub domain_id: u16,
+    /// With `ros2`: the topic's reliability (default: best effort, as camera drivers publish;
+    /// it hears reliable publishers too).
+    #[serde(default = "best_effort")]
+    pub qos: QosReliability,
+    /// With `ros2`: DDS on 127.0.0.1 only (default: false).
+    #[serde(default)]
+    pub loopback: bool,
+    /// With `ros2`: publish the local renderer's frames on the topic (as `mono8`) and read them
+    /// back from it: the hardware-in-the-loop test of the image path without a camera
+    /// (default: false).
+    #[serde(default)]
+    pub publish_sim: bool,
     /// The hand-eye transform, as `hvs calibrate hand-eye` writes it (default: the URDF's).
     pub hand_eye: Option<HandEye>,
+}
+
+fn best_effort() -> QosReliability {
+    QosReliability::BestEffort
+}
+
+impl Default for CameraSection {
+    fn default() -> Self {
+        Self {
+            source: CameraSource::Sim,
+            domain_id: 0,
+            qos: best_effort(),
+            loopback: false,
+            publish_sim: false,
+            hand_eye: None,
+        }
+    }
 }
 
 /// `[camera.hand_eye]`: `camera_from_gripper` (the paper's T_c2e).
@@ -194,10 +301,33 @@ fn fail(
     anyhow::anyhow!("robot config {source}: {at}key `{table}.{key}`: {why}")
 }
 
+/// Why `topic` is not a ROS 2 topic name (letters, digits, `_` and `/`; not empty, not
+/// starting with a digit, no `//`, no trailing `/`), if it is not.
+fn topic_problem(topic: &str) -> Option<&'static str> {
+    let body = topic.strip_prefix('/').unwrap_or(topic);
+    if body.is_empty() {
+        Some("empty")
+    } else if !body
+        .chars()
+        .all(|c| c.is_ascii_alphanumeric() || c == '_' || c == '/')
+    {
+        Some("only letters, digits, `_` and `/` are allowed")
+    } else if body.split('/').any(str::is_empty) {
+        Some("empty name part")
+    } else if body
+        .split('/')
+        .any(|t| t.starts_with(|c: char| c.is_ascii_digit()))
+    {
+        Some("a name part starts with a digit")
+    } else {
+        None
+    }
+}
+
 /// Reads robot.toml's text (`path` for messages and relative paths).
 pub fn parse(text: &str, path: &Path, method: Option<LawName>) -> anyhow::Result<LoadedConfig> {
     let source = path.display().to_string();
-    let config: RobotConfig = toml::from_str(text)
+    let mut config: RobotConfig = toml::from_str(text)
         .map_err(|e| anyhow::anyhow!("robot config {source}: {}", e.to_string().trim_end()))?;
     let s = &config.safety;
     let f = |table, key, why: String| fail(&source, text, table, key, why);
@@ -262,6 +392,52 @@ pub fn parse(text: &str, path: &Path, method: Option<LawName>) -> anyhow::Result
             ));
         }
     }
+    let b = &config.base;
+    if b.domain_id > 232 {
+        return Err(f(
+            "base",
+            "domain_id",
+            format!("must be 0 to 232, got {}", b.domain_id),
+        ));
+    }
+    for (key, topic) in [("cmd_vel", &b.cmd_vel), ("odom", &b.odom)] {
+        if let Some(why) = topic_problem(topic) {
+            return Err(f(
+                "base",
+                key,
+                format!("`{topic}` is not a ROS 2 topic name: {why}"),
+            ));
+        }
+    }
+    if !(b.stale_odometry_s.is_finite() && b.stale_odometry_s > 0.0 && b.stale_odometry_s <= 10.0) {
+        return Err(f(
+            "base",
+            "stale_odometry_s",
+            format!("must be in (0, 10] s, got {}", b.stale_odometry_s),
+        ));
+    }
+    let cam = &config.camera;
+    if let CameraSource::Ros2(topic) = &cam.source
+        && let Some(why) = topic_problem(topic)
+    {
+        return Err(f(
+            "camera",
+            "source",
+            format!("`{topic}` is not a ROS 2 topic name: {why}"),
+        ));
+    }
+    if cam.domain_id > 232 {
+        return Err(f(
+            "camera",
+            "domain_id",
+            format!("must be 0 to 232, got {}", cam.domain_id),
+        ));
+    }
+    if let CameraSource::Frames(dir) = &mut config.camera.source
+        && dir.is_relative()
+    {
+        *dir = path.parent().unwrap_or(Path::new(".")).join(&*dir);
+    }
     let method = match (method, config.servo.method.as_deref()) {
         (Some(m), _) => hvs_sim::Method::from(m),
         (None, None | Some("hvs")) => hvs_sim::Method::Hvs,
@@ -313,6 +489,8 @@ mod tests {
         assert_eq!(c.arm.ur, "127.0.0.1");
         assert_eq!((c.arm.rtde_port, c.arm.secondary_port), (30004, 30002));
         assert_eq!(c.safety, SafetySection::default());
+        assert_eq!(c.base, BaseSection::default());
+        assert_eq!(c.camera, CameraSection::default());
         assert_eq!(loaded.method, hvs_sim::Method::Hvs);
         let minimal = parse("[arm]\nur = \"h\"\n", Path::new("r.toml"), None).unwrap();
         assert_eq!(minimal.config.safety, c.safety);
@@ -345,5 +523,64 @@ mod tests {
         .unwrap_err()
         .to_string();
         assert!(e.contains("line 3, key `arm.joint_limits`"), "{e}");
+        for (base, key) in [
+            ("source = \"ros3\"", "unknown variant `ros3`"),
+            (
+                "domain_id = 300",
+                "line 4, key `base.domain_id`: must be 0 to 232",
+            ),
+            (
+                "odom = \"bad topic\"",
+                "line 4, key `base.odom`: `bad topic`",
+            ),
+            ("cmd_vel = \"//x\"", "line 4, key `base.cmd_vel`"),
+            (
+                "stale_odometry_s = 0",
+                "line 4, key `base.stale_odometry_s`",
+            ),
+            ("odom_qos = \"sometimes\"", "unknown variant `sometimes`"),
+            ("topic = \"x\"", "unknown field `topic`"),
+        ] {
+            let text = format!("[arm]\nur = \"h\"\n[base]\n{base}\n");
+            let e = parse(&text, Path::new("r.toml"), None)
+                .unwrap_err()
+                .to_string();
+            assert!(e.contains(key), "{base}: {e}");
+        }
+    }
+
+    #[test]
+    fn a_ros2_base_is_read_with_its_topics_and_qos() {
+        let text = "[arm]\nur = \"h\"\n[base]\nsource = \"ros2\"\ndomain_id = 7\n\
+                    odom = \"/husky/odom\"\nodom_qos = \"best_effort\"\nloopback = true\n";
+        let b = parse(text, Path::new("r.toml"), None).unwrap().config.base;
+        assert_eq!(b.source, BaseSource::Ros2);
+        assert_eq!(
+            (b.domain_id, b.odom.as_str(), b.cmd_vel.as_str()),
+            (7, "/husky/odom", "cmd_vel")
+        );
+        assert_eq!(b.odom_qos, QosReliability::BestEffort);
+        assert!(b.loopback && b.stale_odometry_s == 0.2);
+        let text = "[arm]\nur = \"h\"\n[camera]\nsource = { ros2 = \"zed/image\" }\n";
+        let c = parse(text, Path::new("r.toml"), None)
+            .unwrap()
+            .config
+            .camera;
+        assert_eq!(c.source, CameraSource::Ros2("zed/image".into()));
+        assert_eq!(c.qos, QosReliability::BestEffort);
+        let e = parse(
+            "[arm]\nur = \"h\"\n[camera]\nsource = { ros2 = \"9x\" }\n",
+            Path::new("r.toml"),
+            None,
+        )
+        .unwrap_err()
+        .to_string();
+        assert!(e.contains("line 4, key `camera.source`: `9x`"), "{e}");
+        let text = "[arm]\nur = \"h\"\n[camera]\nsource = { frames = \"rec\" }\n";
+        let c = parse(text, Path::new("cell/r.toml"), None)
+            .unwrap()
+            .config
+            .camera;
+        assert_eq!(c.source, CameraSource::Frames(Path::new("cell/rec").into()));
     }
 }

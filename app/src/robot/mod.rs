@@ -28,14 +28,16 @@ use hvs_sim::{
     TaskSettings,
 };
 use serde::Serialize;
+use sources::{FramesSource, RosCameraLink, connect_base, connect_camera};
 
 pub mod config;
 mod report;
+mod sources;
 mod stack;
 
-pub use config::{LoadedConfig, RobotConfig, SafetySection};
+pub use config::{BaseSource, LoadedConfig, RobotConfig, SafetySection};
 pub use report::{ROBOT_FILES, robot_summary, run};
-pub use stack::{JointGuard, SentCommand};
+pub use stack::{DdsBase, JointGuard, SentCommand};
 
 /// Why a run ended.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize)]
@@ -61,6 +63,9 @@ pub enum StopKind {
     ConnectionLost,
     /// The newest camera frame is older than `stale_frame_periods`.
     StaleFrame,
+    /// The ROS 2 base's odometry is older than `[base] stale_odometry_s`, or none came (a
+    /// stalled or dead base).
+    StaleOdometry,
     /// A non-finite number in the state or the command.
     NonFinite,
     /// A command would bring a joint near its position limit.
@@ -139,6 +144,11 @@ pub struct Tracking {
     pub mirror_error_max: f64,
     /// Periods whose work overran the period by more than a slice.
     pub overruns: usize,
+    /// With a ROS 2 base: the largest distance between the local world's base and the
+    /// odometry's pose it mirrors (m).
+    pub base_mirror_error_max_m: f64,
+    /// With a ROS 2 base: the odometry messages received.
+    pub odometry_received: u64,
 }
 
 /// What a finished run hands back.
@@ -160,6 +170,8 @@ pub struct RobotRun {
     pub controller: String,
     /// The joints the run started from (rad).
     pub start_q: [f64; ARM_DOF],
+    /// Whether the base was a ROS 2 base (the local one mirroring its odometry).
+    pub ros2_base: bool,
 }
 
 /// How to run.
@@ -199,6 +211,8 @@ type HookStop = (Instant, Option<Instant>);
 const SLICE_SECS: f64 = 0.01;
 /// The gain pulling the local arm onto the UR's measured joints (1/s).
 const MIRROR_GAIN: f64 = 20.0;
+/// The gain pulling the local base onto the ROS 2 base's odometry (1/s).
+const BASE_MIRROR_GAIN: f64 = 5.0;
 
 /// A connected robot, ready to run.
 pub struct RobotSession {
@@ -207,8 +221,11 @@ pub struct RobotSession {
     safety: SafetySection,
     guard: JointGuard,
     arm: UrArm,
+    dds_base: Option<DdsBase>,
     world: SimWorld,
     camera: SimCamera,
+    ros_camera: Option<RosCameraLink>,
+    frames: Option<FramesSource>,
     task: GraspTask,
     log: EpisodeLog,
     interrupt: Arc<AtomicBool>,
@@ -266,8 +283,53 @@ impl RobotSession {
         let mut scenario = loaded.scenario.clone();
         scenario.robot.joints = state.actual_q;
         let world = SimWorld::new(&scenario)?;
+        let dds_base = match c.base.source {
+            BaseSource::Sim => None,
+            BaseSource::Ros2 => Some(connect_base(&c.base, scenario.base())?),
+        };
         let mut camera = SimCamera::new(&world)?;
         camera.keep_colour(options.keep_colour);
+        let frames = match &c.camera.source {
+            config::CameraSource::Frames(dir) => {
+                use hvs_control::robot::Camera;
+                if !options.dry_run {
+                    anyhow::bail!(
+                        "robot config: [camera] source = {{ frames = \"{}\" }}: recorded frames \
+                         do not see the arm move: only with --dry-run",
+                        dir.display()
+                    );
+                }
+                let (intrinsics, distortion) = (camera.intrinsics(), camera.distortion());
+                let size = hvs_hardware::camera::FramesCamera::frame_size(dir)
+                    .map_err(|e| anyhow::anyhow!("camera frames: {e}"))?;
+                if size != (intrinsics.width, intrinsics.height) {
+                    anyhow::bail!(
+                        "camera frames {}: {}x{} pixels, but the scene camera is {}x{}",
+                        dir.display(),
+                        size.0,
+                        size.1,
+                        intrinsics.width,
+                        intrinsics.height
+                    );
+                }
+                Some(FramesSource {
+                    dir: dir.clone(),
+                    intrinsics,
+                    distortion,
+                    camera: None,
+                })
+            }
+            _ => None,
+        };
+        let ros_camera = match &c.camera.source {
+            config::CameraSource::Sim | config::CameraSource::Frames(_) => None,
+            config::CameraSource::Ros2(topic) => Some(connect_camera(
+                &c.camera,
+                topic,
+                &camera,
+                c.safety.stale_frame_periods * scenario.servo.period,
+            )?),
+        };
         let flange_from_camera = c
             .camera
             .hand_eye
@@ -317,8 +379,11 @@ impl RobotSession {
             options,
             guard,
             arm,
+            dds_base,
             world,
             camera,
+            ros_camera,
+            frames,
             task,
             log: EpisodeLog::new(),
             interrupt,
@@ -357,7 +422,11 @@ impl RobotSession {
             return;
         }
         let arm_stop_sent = !self.options.dry_run && self.arm.stop().is_ok();
-        let base_zeroed = self.world.command_base_velocity(0.0, 0.0).is_ok();
+        let base_zeroed = match &self.dds_base {
+            // A zero Twist (also in a dry run: the base is to rest whatever happened).
+            Some(b) => b.base.stop().is_ok(),
+            None => true,
+        } && self.world.command_base_velocity(0.0, 0.0).is_ok();
         let zeroed = Instant::now();
         self.stop = Some(Stop {
             kind,
@@ -403,6 +472,17 @@ impl RobotSession {
         panicked: &std::sync::Mutex<Option<HookStop>>,
     ) -> RobotRun {
         self.clock = Instant::now();
+        if let Some(f) = &mut self.frames {
+            // Played back from the run's start.
+            match hvs_hardware::camera::FramesCamera::open(&f.dir, f.intrinsics, self.clock) {
+                Ok(camera) => f.camera = Some(camera.with_distortion(f.distortion)),
+                Err(e) => self.halt(
+                    StopKind::DeviceError,
+                    format!("camera frames: {e}"),
+                    Instant::now(),
+                ),
+            }
+        }
         let mut index = 0usize;
         while self.stop.is_none() {
             let t = index as f64 * self.period_secs();
@@ -473,7 +553,8 @@ impl RobotSession {
         self.camera.deliver(t);
         let newest = self.camera.newest_delivered_stamp().unwrap_or(0.0);
         let limit = self.safety.stale_frame_periods * period;
-        if t - newest > limit + 1e-9 {
+        // With a ROS 2 camera, its frames' age is what counts (checked below).
+        if self.ros_camera.is_none() && t - newest > limit + 1e-9 {
             return Err((
                 StopKind::StaleFrame,
                 format!(
@@ -486,11 +567,27 @@ impl RobotSession {
             ));
         }
 
+        if let Some(link) = &self.ros_camera {
+            link.pass_on(&mut self.camera, limit)?;
+        }
+        if let Some(end) = self
+            .frames
+            .as_ref()
+            .and_then(|f| f.camera.as_ref())
+            .map(|c| c.duration_s())
+            && t > end + period + 1e-9
+        {
+            return Err((
+                StopKind::Duration,
+                format!("the recorded frames ended at {end:.2} s"),
+            ));
+        }
         let desired = self.task.servo().target().desired.pixels;
         let step_clock = Instant::now();
         let mut stack = stack::Stack {
             arm: &mut self.arm,
             world: &mut self.world,
+            dds_base: self.dds_base.as_ref(),
             clock: self.clock,
             dry_run: self.options.dry_run,
             guard: &self.guard,
@@ -499,7 +596,12 @@ impl RobotSession {
             base: None,
             fault: std::cell::RefCell::new(None),
         };
-        let step = self.task.step(&mut stack, &mut self.camera);
+        let frames = self.frames.as_mut().and_then(|f| f.camera.as_mut());
+        let step = match (&mut self.ros_camera, frames) {
+            (Some(link), _) => self.task.step(&mut stack, &mut link.camera),
+            (None, Some(frames)) => self.task.step(&mut stack, frames),
+            (None, None) => self.task.step(&mut stack, &mut self.camera),
+        };
         let (sent, base, fault) = (stack.sent, stack.base, stack.fault.into_inner());
         if let Some(fault) = fault {
             return Err(fault);
@@ -605,6 +707,7 @@ impl RobotSession {
                 .world
                 .command_joint_velocities(&ArmJoints::from(mirror));
             self.sample_tracking(&state, &local);
+            self.mirror_base()?;
             let physics = Instant::now();
             for _ in 0..steps {
                 self.world.step();
@@ -616,6 +719,30 @@ impl RobotSession {
         if !late.is_zero() {
             self.tracking.overruns += 1;
         }
+        Ok(())
+    }
+
+    /// With a ROS 2 base: checks its odometry and steers the local world's base onto it (its
+    /// measured speeds plus a pull on the pose error), so that the gripper and the camera are
+    /// where the real base put them.
+    fn mirror_base(&mut self) -> Result<(), (StopKind, String)> {
+        let Some(b) = &self.dds_base else {
+            return Ok(());
+        };
+        let odometry = b.odometry()?;
+        self.tracking.odometry_received = b.base.odometry_received();
+        let local = self.world.true_base_pose();
+        let target = odometry.pose;
+        let (dx, dy) = (target.x - local.x, target.y - local.y);
+        let (s, c) = local.alpha.sin_cos();
+        let heading = (target.alpha - local.alpha + std::f64::consts::PI)
+            .rem_euclid(std::f64::consts::TAU)
+            - std::f64::consts::PI;
+        let v = odometry.v + BASE_MIRROR_GAIN * (c * dx + s * dy);
+        let omega = odometry.omega + BASE_MIRROR_GAIN * heading;
+        let _ = self.world.command_base_velocity(v, omega);
+        let error = dx.hypot(dy);
+        self.tracking.base_mirror_error_max_m = self.tracking.base_mirror_error_max_m.max(error);
         Ok(())
     }
 
@@ -686,6 +813,7 @@ impl RobotSession {
             speed_scale: self.options.speed_scale,
             controller: self.controller,
             start_q: self.start_q,
+            ros2_base: self.dds_base.is_some(),
         }
     }
 }

@@ -54,7 +54,12 @@ pub fn robot_summary(run: &RobotRun) -> Value {
         },
         "arm_tracking": run.tracking,
         "commands_sent": run.periods.iter().filter(|p| p.sequence.is_some()).count(),
-        "truth": "the simulated base, camera and scene; the arm's from the UR's encoders, mirrored",
+        "truth": if run.ros2_base {
+            "the simulated camera and scene; the arm's from the UR's encoders and the base's \
+             from the ROS 2 odometry, mirrored"
+        } else {
+            "the simulated base, camera and scene; the arm's from the UR's encoders, mirrored"
+        },
     })
 }
 
@@ -173,7 +178,7 @@ pub fn run(args: &RobotArgs, out: &mut dyn Write) -> anyhow::Result<Outcome> {
         }
         if let (Some(writer), true, Some(rgb)) = (frames.as_mut(), view.exposed, view.rgb)
             && frame_error.is_none()
-            && let Err(e) = writer.write(view.index, rgb)
+            && let Err(e) = writer.write(view.index, view.sample.t, rgb)
         {
             frame_error = Some(e);
         }

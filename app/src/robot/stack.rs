@@ -5,8 +5,9 @@
 
 use std::time::{Duration, Instant};
 
-use hvs_control::kinematics::{ARM_DOF, ArmJoints};
+use hvs_control::kinematics::{ARM_DOF, ArmJoints, BasePose};
 use hvs_control::robot::{Arm, BaseOdometry, Gripper, GripperState, JointState, MobileBase, Robot};
+use hvs_hardware::ros2::RosBase;
 use hvs_hardware::ur::{ArmState, UrArm};
 use hvs_sim::SimWorld;
 
@@ -69,6 +70,7 @@ pub fn kind_of(e: &hvs_hardware::Error) -> StopKind {
             StopKind::ArmNotReady
         }
         E::StaleState { .. } => StopKind::StaleState,
+        E::Stale { .. } | E::NoMessage { .. } => StopKind::StaleOdometry,
         E::NonFinite { .. } => StopKind::NonFinite,
         e if e.is_connection_lost() => StopKind::ConnectionLost,
         _ => StopKind::DeviceError,
@@ -111,12 +113,55 @@ pub fn checked_state(
     Ok(state)
 }
 
+/// A base over ROS 2 and the frame its odometry is in.
+#[derive(Debug)]
+pub struct DdsBase {
+    /// The driver.
+    pub base: RosBase,
+    /// The odometry frame's pose in the local world: the base's first odometry put where the
+    /// local world's base starts.
+    pub world_from_odom: BasePose,
+}
+
+impl DdsBase {
+    /// The odometry in the local world's frame, or why there is none (stale, none, unusable:
+    /// the driver has sent a zero Twist).
+    pub fn odometry(&self) -> Result<BaseOdometry, (StopKind, String)> {
+        self.base
+            .odometry()
+            .map(|o| BaseOdometry {
+                pose: compose(&self.world_from_odom, &o.pose),
+                ..o
+            })
+            .map_err(|e| (kind_of(&e), format!("ROS 2 base: {e}")))
+    }
+}
+
+/// `a * b` for planar poses: `b` (in frame `a`) in `a`'s parent frame.
+pub fn compose(a: &BasePose, b: &BasePose) -> BasePose {
+    let (s, c) = a.alpha.sin_cos();
+    BasePose::new(
+        a.x + c * b.x - s * b.y,
+        a.y + s * b.x + c * b.y,
+        a.alpha + b.alpha,
+    )
+}
+
+/// The inverse of a planar pose.
+pub fn inverse(a: &BasePose) -> BasePose {
+    let (s, c) = a.alpha.sin_cos();
+    BasePose::new(-c * a.x - s * a.y, s * a.x - c * a.y, -a.alpha)
+}
+
 /// The whole robot for one period of the loop.
 pub struct Stack<'a> {
     /// The UR arm.
     pub arm: &'a mut UrArm,
-    /// The local world: the simulated base and gripper (its arm mirrors the UR's).
+    /// The local world: the simulated base and gripper (its arm mirrors the UR's, its base a
+    /// ROS 2 base's odometry when there is one).
     pub world: &'a mut SimWorld,
+    /// The base over ROS 2 (`None`: the local world's base).
+    pub dds_base: Option<&'a DdsBase>,
     /// The session's clock: states are stamped in seconds since it.
     pub clock: Instant,
     /// Send nothing, log what would be sent.
@@ -203,22 +248,35 @@ impl Arm for Stack<'_> {
 
 impl MobileBase for Stack<'_> {
     fn odometry(&self) -> hvs_control::Result<BaseOdometry> {
-        self.world.odometry()
+        match self.dds_base {
+            None => self.world.odometry(),
+            Some(b) => b.odometry().map_err(|(k, w)| self.fail(k, w)),
+        }
     }
 
     fn command_base_velocity(&mut self, v: f64, omega: f64) -> hvs_control::Result<()> {
         if !(v.is_finite() && omega.is_finite()) {
             let _ = self.world.command_base_velocity(0.0, 0.0);
+            if let Some(b) = self.dds_base {
+                let _ = b.base.stop();
+            }
             return Err(self.fail(
                 StopKind::NonFinite,
                 format!("the loop commanded the base at v = {v} m/s, ω = {omega} rad/s"),
             ));
         }
         self.base = Some((v, omega));
-        if self.dry_run {
-            return self.world.command_base_velocity(0.0, 0.0);
+        match self.dds_base {
+            // The local base mirrors the odometry (the session's slices), nothing else.
+            Some(b) => {
+                let (v, omega) = if self.dry_run { (0.0, 0.0) } else { (v, omega) };
+                b.base
+                    .command(v, omega)
+                    .map_err(|e| self.fail(kind_of(&e), format!("ROS 2 base: {e}")))
+            }
+            None if self.dry_run => self.world.command_base_velocity(0.0, 0.0),
+            None => self.world.command_base_velocity(v, omega),
         }
-        self.world.command_base_velocity(v, omega)
     }
 }
 
@@ -240,6 +298,26 @@ impl Robot for Stack<'_> {}
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn planar_poses_compose_and_invert() {
+        let a = BasePose::new(1.0, -2.0, 0.7);
+        let b = BasePose::new(0.3, 0.4, -0.2);
+        let ab = compose(&a, &b);
+        let back = compose(&inverse(&a), &ab);
+        assert!(
+            (back.x - b.x).abs() < 1e-12
+                && (back.y - b.y).abs() < 1e-12
+                && (back.alpha - b.alpha).abs() < 1e-12,
+            "{back:?}"
+        );
+        // A quarter turn maps x onto y.
+        let q = compose(&BasePose::new(0.0, 0.0, std::f64::consts::FRAC_PI_2), &b);
+        assert!(
+            (q.x + 0.4).abs() < 1e-12 && (q.y - 0.3).abs() < 1e-12,
+            "{q:?}"
+        );
+    }
 
     #[test]
     fn the_guard_refuses_moving_towards_a_limit_only() {

@@ -276,13 +276,12 @@ impl ServoLoop {
         // A distorting lens: the ideal pinhole pixels of what was detected, for the pose and the
         // interaction matrix.
         if let Some(d) = camera.distortion() {
-            let ideal = found.points.map(|p| d.undistort_pixel(k, &p));
-            if ideal.iter().any(Option::is_none) {
+            let Some(ideal) = d.undistort_pixels(k, &found.points) else {
                 return Ok(Err(
                     "a detected point lies where the lens model does not invert".into(),
                 ));
-            }
-            found.points = ideal.map(|p| p.unwrap_or_default());
+            };
+            found.points = ideal;
         }
         let clock = Instant::now();
         let pose = solve_planar_pose(

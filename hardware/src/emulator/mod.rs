@@ -4,13 +4,18 @@
 //! receiving programs, the hvs control program interpreted register by register, and the
 //! RTDE watchdog. The arm behind it is an [`EmulatedArm`]: the built-in [`KinematicArm`], or a
 //! physics simulator.
+//!
+//! The differential base behind [`crate::ros2::BaseEmulator`] is an [`EmulatedBase`]: the
+//! built-in [`UnicycleBase`], or a physics simulator (its module says who owns the clock).
 
 pub use arm::{ArmReading, EmulatedArm, KinematicArm};
+pub use base::{BaseReading, EmulatedBase, UnicycleBase};
 pub use controller::{EmulatorEvent, SAFETY_STOP_DECELERATION};
 pub use secondary_server::ScriptSplitter;
 pub use server::{EmulatorConfig, UrEmulator};
 
 mod arm;
+mod base;
 mod controller;
 mod rtde_session;
 mod secondary_server;

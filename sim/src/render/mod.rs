@@ -2,14 +2,15 @@
 //!
 //! - [`Renderer`]: wgpu, off-screen, any adapter (Mesa's CPU drivers on servers); reads back the
 //!   grey image the detector uses, and the RGB8 one when asked ([`Readback`]).
-//! - [`SceneGeometry`]: the physics colliders as triangles, placed at their current poses.
+//! - [`SceneGeometry`]: the physics colliders as triangles, placed at their current poses (or
+//!   per body in its own frame, [`BodyMesh`], for viewers).
 //! - [`projection`]: the OpenCV pinhole model as a clip-space matrix.
 
 pub use gpu::{
     FrameInputs, Readback, RenderError, RenderedFrame, Renderer, SCENE_WGSL, Vertex, projection,
 };
 pub use lens::Lens;
-pub use scene::{MARKER_LEVELS, SceneGeometry};
+pub use scene::{BodyMesh, MARKER_LEVELS, SceneGeometry};
 
 mod gpu;
 mod lens;

@@ -20,6 +20,24 @@ struct Part {
     board: bool,
 }
 
+/// One body's triangles in the body's own frame, for viewers that pose the bodies themselves
+/// (`hvs run --rrd`): the triangles [`SceneGeometry::vertices`] draws, grouped by body.
+#[derive(Debug, Clone, PartialEq)]
+pub struct BodyMesh {
+    /// The URDF link's name, or `ground`, `board`, `table`, `bottle` (see [`SimWorld::body_pose`]).
+    pub name: String,
+    /// A link of the robot (else a body of the scene).
+    pub robot: bool,
+    /// A fixed body (it never moves).
+    pub fixed: bool,
+    /// Three vertices per triangle, flat-shaded, body frame (m).
+    pub positions: Vec<[f32; 3]>,
+    /// The triangles' normals, one per vertex.
+    pub normals: Vec<[f32; 3]>,
+    /// Linear RGB, as the renderer shades it.
+    pub color: [f32; 3],
+}
+
 /// The scene's triangles, built once from a world's colliders; [`SceneGeometry::vertices`]
 /// places them at the colliders' current poses.
 #[derive(Debug, Clone)]
@@ -116,6 +134,53 @@ impl SceneGeometry {
         }
         let end = out.len() as u32;
         board_start.unwrap_or(end)..end
+    }
+
+    /// The triangles of every body in its own frame, one mesh per body with colliders, in the
+    /// order they are drawn.
+    pub fn body_meshes(&self, world: &SimWorld) -> Vec<BodyMesh> {
+        let mut meshes: Vec<(RigidBodyHandle, BodyMesh)> = Vec::new();
+        for part in &self.parts {
+            let Some(handle) = world
+                .physics
+                .colliders
+                .get(part.collider)
+                .and_then(|c| c.parent())
+            else {
+                continue;
+            };
+            let Some(name) = world.body_name(handle) else {
+                continue;
+            };
+            let i = match meshes.iter().position(|(h, _)| *h == handle) {
+                Some(i) => i,
+                None => {
+                    let fixed = world
+                        .physics
+                        .bodies
+                        .get(handle)
+                        .is_some_and(|b| b.is_fixed());
+                    meshes.push((
+                        handle,
+                        BodyMesh {
+                            robot: world.bodies.contains_key(&name),
+                            name,
+                            fixed,
+                            positions: Vec::new(),
+                            normals: Vec::new(),
+                            color: part.color,
+                        },
+                    ));
+                    meshes.len() - 1
+                }
+            };
+            let mesh = &mut meshes[i].1;
+            for (p, n) in &part.local {
+                mesh.positions.push(*p);
+                mesh.normals.push(*n);
+            }
+        }
+        meshes.into_iter().map(|(_, m)| m).collect()
     }
 
     /// The 16 square corners of the marker projected with `k` from a camera at

@@ -273,3 +273,55 @@ fn too_large_images_name_the_adapter_limit_and_the_setting() {
         "{e}"
     );
 }
+
+/// The per-body meshes a viewer poses itself (`hvs run --rrd`), each placed at its body's
+/// `body_pose`, are exactly the triangles the renderer draws, and every body is named once.
+#[test]
+fn body_meshes_posed_by_their_bodies_are_the_drawn_triangles() {
+    let world = SimWorld::new(&Scenario::default()).unwrap();
+    let geometry = SceneGeometry::new(&world);
+    let mut drawn = Vec::new();
+    geometry.vertices(&world, &mut drawn);
+    let meshes = geometry.body_meshes(&world);
+    let mut names: Vec<&str> = meshes.iter().map(|m| m.name.as_str()).collect();
+    names.sort_unstable();
+    let count = names.len();
+    names.dedup();
+    assert_eq!(names.len(), count, "a body named twice: {names:?}");
+    for (name, robot, fixed) in [
+        ("ground", false, true),
+        ("table", false, true),
+        ("board", false, true),
+        ("bottle", false, false),
+        ("chassis_link", true, false),
+        ("wrist_3_link", true, false),
+    ] {
+        let m = meshes.iter().find(|m| m.name == name);
+        let m = m.unwrap_or_else(|| panic!("{name} missing from {names:?}"));
+        assert_eq!((m.robot, m.fixed), (robot, fixed), "{name}");
+    }
+    // Posed, quantized to 10 um and sorted, both vertex sets agree within one step.
+    let key = |p: Vector3<f64>| (p * 1e5).map(|x| x.round() as i64);
+    let mut posed = Vec::new();
+    for m in &meshes {
+        assert_eq!(m.positions.len(), m.normals.len(), "{}", m.name);
+        let world_from_body = world.body_pose(&m.name).unwrap();
+        for p in &m.positions {
+            let p = Point3::new(p[0] as f64, p[1] as f64, p[2] as f64);
+            posed.push(key((world_from_body * p).coords));
+        }
+    }
+    let mut drawn: Vec<_> = drawn
+        .iter()
+        .map(|v| key(Vector3::new(v.position[0], v.position[1], v.position[2]).cast()))
+        .collect();
+    assert_eq!(posed.len(), drawn.len());
+    posed.sort_by_key(|p| (p.x, p.y, p.z));
+    drawn.sort_by_key(|p| (p.x, p.y, p.z));
+    for (i, (a, b)) in posed.iter().zip(&drawn).enumerate() {
+        assert!(
+            (a - b).abs().max() <= 1,
+            "vertex {i}: {a:?} vs {b:?} (10 um)"
+        );
+    }
+}

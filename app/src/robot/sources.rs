@@ -1,0 +1,191 @@
+//! The robot's devices reached over ROS 2 (the base, a camera) and a recorded frame directory
+//! as the camera of a dry run.
+
+use std::time::{Duration, Instant};
+
+use hvs_control::kinematics::BasePose;
+use hvs_hardware::ros2::{
+    BaseConfig, CameraConfig, ImagePublisher, ImagePublisherConfig, NodeConfig, RosBase, RosCamera,
+    RosNode,
+};
+use hvs_sim::SimCamera;
+
+use super::{DdsBase, StopKind, config, stack};
+
+/// How long the session waits for the ROS 2 base's first odometry (discovery) (s).
+const FIRST_ODOMETRY_S: f64 = 5.0;
+
+/// A camera over ROS 2 and, to test the image path without a camera, the publisher of the
+/// local renderer's frames on its topic.
+pub(super) struct RosCameraLink {
+    pub(super) camera: RosCamera,
+    /// With `publish_sim`: its own node, as a camera driver would be.
+    publisher: Option<(ImagePublisher, RosNode)>,
+}
+
+/// A recorded frame directory played back from the run's start (opened when the run starts).
+pub(super) struct FramesSource {
+    pub(super) dir: std::path::PathBuf,
+    pub(super) intrinsics: hvs_control::camera::Intrinsics,
+    pub(super) distortion: Option<hvs_control::distortion::Distortion>,
+    pub(super) camera: Option<hvs_hardware::camera::FramesCamera>,
+}
+
+/// How long a frame published by this process may take to come back (s).
+const FRAME_ECHO_S: f64 = 0.1;
+
+impl RosCameraLink {
+    /// With `publish_sim`: publishes the frame the local camera delivered this period and waits
+    /// for it to come back. Then checks the newest frame's age against `limit_s`.
+    pub(super) fn pass_on(
+        &self,
+        local: &mut SimCamera,
+        limit_s: f64,
+    ) -> Result<(), (StopKind, String)> {
+        let stale = |why: String| {
+            (
+                StopKind::StaleFrame,
+                format!("ROS 2 camera {}: {why}", self.camera.topic()),
+            )
+        };
+        if let Some((publisher, _)) = &self.publisher
+            && let Some(frame) = hvs_control::robot::Camera::latest_frame(local)
+                .map_err(|e| (StopKind::DeviceError, format!("camera: {e}")))?
+        {
+            publisher
+                .publish_gray(&frame.image, frame.stamp_secs)
+                .map_err(|e| (StopKind::DeviceError, format!("camera publisher: {e}")))?;
+            let deadline = Instant::now() + Duration::from_secs_f64(FRAME_ECHO_S);
+            loop {
+                match self.camera.pending() {
+                    Some(Ok(stamp)) if (stamp - frame.stamp_secs).abs() < 1e-6 => break,
+                    // A malformed message (another publisher on the topic): the loop stops on it.
+                    Some(Err(e)) => {
+                        return Err((StopKind::DeviceError, format!("ROS 2 camera: {e}")));
+                    }
+                    _ => {}
+                }
+                if Instant::now() >= deadline {
+                    return Err(stale(format!(
+                        "the frame exposed at {:.2} s was not received {:.0} ms after it was \
+                         published",
+                        frame.stamp_secs,
+                        FRAME_ECHO_S * 1e3
+                    )));
+                }
+                std::thread::sleep(Duration::from_millis(1));
+            }
+        }
+        match self.camera.newest_age() {
+            None => Err(stale("no frame received".into())),
+            Some(age) if age.as_secs_f64() > limit_s + 1e-9 => Err(stale(format!(
+                "the newest frame arrived {:.0} ms ago, more than {:.0} ms",
+                age.as_secs_f64() * 1e3,
+                limit_s * 1e3
+            ))),
+            Some(_) => Ok(()),
+        }
+    }
+}
+
+/// How long the session waits for the camera's first frame (discovery) (s).
+const FIRST_FRAME_S: f64 = 5.0;
+
+/// Subscribes to the camera's topic (frames of the scene camera's size) and, with
+/// `publish_sim`, makes the publisher of the local frames; waits for a first frame.
+pub(super) fn connect_camera(
+    section: &config::CameraSection,
+    topic: &str,
+    local: &SimCamera,
+    stale_after_secs: f64,
+) -> anyhow::Result<RosCameraLink> {
+    use hvs_control::robot::Camera;
+    let where_ = format!("ROS 2 camera (domain {}, {topic})", section.domain_id);
+    let fail = |e: hvs_hardware::Error| anyhow::anyhow!("{where_}: {e}");
+    let node_config = |name: &str| {
+        if section.loopback {
+            NodeConfig::loopback()
+        } else {
+            NodeConfig::default()
+        }
+        .with_domain(section.domain_id)
+        .with_name(name)
+    };
+    let qos = match section.qos {
+        config::QosReliability::BestEffort => hvs_hardware::ros2::Qos::SENSOR_DATA,
+        config::QosReliability::Reliable => hvs_hardware::ros2::Qos::ROS_DEFAULT,
+    };
+    let intrinsics = local.intrinsics();
+    let config = CameraConfig {
+        topic: topic.into(),
+        qos,
+        stale_after_secs,
+        intrinsics,
+        distortion: local.distortion(),
+    };
+    let node = RosNode::new(&node_config("hvs_camera")).map_err(fail)?;
+    let camera = RosCamera::new(&node, &config).map_err(fail)?;
+    let publisher = if section.publish_sim {
+        let node = RosNode::new(&node_config("hvs_sim_camera")).map_err(fail)?;
+        let publisher = ImagePublisher::new(
+            &node,
+            &ImagePublisherConfig {
+                topic: topic.into(),
+                qos,
+                ..ImagePublisherConfig::default()
+            },
+        )
+        .map_err(fail)?;
+        // Black frames until one comes through (discovery), then the late ones drained.
+        let black = image::GrayImage::new(intrinsics.width, intrinsics.height);
+        let deadline = Instant::now() + Duration::from_secs_f64(FIRST_FRAME_S);
+        while camera.frames_received() == 0 && Instant::now() < deadline {
+            publisher.publish_gray(&black, -1.0).map_err(fail)?;
+            std::thread::sleep(Duration::from_millis(50));
+        }
+        std::thread::sleep(Duration::from_millis(100));
+        Some((publisher, node))
+    } else {
+        None
+    };
+    camera
+        .wait_for_frame(Duration::from_secs_f64(FIRST_FRAME_S))
+        .map_err(fail)?;
+    Ok(RosCameraLink { camera, publisher })
+}
+
+/// Joins the ROS domain and waits for the base's first odometry; its frame is put where the
+/// local world's base starts (`start`).
+pub(super) fn connect_base(
+    section: &config::BaseSection,
+    start: BasePose,
+) -> anyhow::Result<DdsBase> {
+    let where_ = format!(
+        "ROS 2 base (domain {}, {} / {})",
+        section.domain_id, section.cmd_vel, section.odom
+    );
+    let node_config = if section.loopback {
+        NodeConfig::loopback()
+    } else {
+        NodeConfig::default()
+    }
+    .with_domain(section.domain_id);
+    let node = RosNode::new(&node_config).map_err(|e| anyhow::anyhow!("{where_}: {e}"))?;
+    let config = BaseConfig {
+        cmd_vel_topic: section.cmd_vel.clone(),
+        odom_topic: section.odom.clone(),
+        cmd_vel_qos: section.cmd_vel_qos.qos(),
+        odom_qos: section.odom_qos.qos(),
+        stale_after_secs: section.stale_odometry_s,
+        ..BaseConfig::default()
+    };
+    let base = RosBase::new(&node, &config).map_err(|e| anyhow::anyhow!("{where_}: {e}"))?;
+    let first = base
+        .wait_for_odometry(Duration::from_secs_f64(FIRST_ODOMETRY_S))
+        .map_err(|e| anyhow::anyhow!("{where_}: {e}"))?;
+    let world_from_odom = stack::compose(&start, &stack::inverse(&first.pose));
+    Ok(DdsBase {
+        base,
+        world_from_odom,
+    })
+}
