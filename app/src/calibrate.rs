@@ -58,7 +58,7 @@ pub struct PosesFile {
     pub true_gripper_from_camera: Option<[[f64; 4]; 4]>,
 }
 
-fn rows(iso: &Isometry3<f64>) -> [[f64; 4]; 4] {
+pub(crate) fn rows(iso: &Isometry3<f64>) -> [[f64; 4]; 4] {
     let m = iso.to_homogeneous();
     std::array::from_fn(|r| std::array::from_fn(|c| m[(r, c)]))
 }
@@ -109,8 +109,6 @@ pub fn collect_sim(
     let mut camera = SimCamera::new(&world)?;
     let model = world.model().clone();
     let k = s.intrinsics();
-    let marker = MarkerModel::default();
-    let target: Vec<Vector2<f64>> = (0..4).flat_map(|i| marker.square_corners(i)).collect();
     let mut rng = 0x5eed_u64;
     let mut uniform = || {
         rng = rng
@@ -151,29 +149,92 @@ pub fn collect_sim(
         let Some(frame) = camera.latest_frame()? else {
             continue;
         };
-        let Ok(found) = detect(&frame.image, &marker, &DetectorConfig::default()) else {
-            continue;
-        };
-        let corners: Vec<Vector2<f64>> = found.all_corners().copied().collect();
-        let Ok(pose) = solve_planar_pose(&target, &corners, &k, None, &PoseSettings::default())
-        else {
+        let Ok(seen) = observe(&frame.image, &k, camera.distortion().as_ref()) else {
             continue;
         };
         let joints = world.joint_state()?.positions;
-        records.push(PoseRecord {
-            joints: joints.into(),
-            base_from_gripper: rows(&model.arm_base_from_gripper(&joints)),
-            camera_from_target: rows(&pose.camera_from_marker),
-            corners_px: corners.iter().map(|c| [c.x, c.y]).collect(),
-        });
+        records.push(seen.record(&model.arm_base_from_gripper(&joints), &joints));
         writeln!(
             out,
             "  pose {:>2}: reprojection {:.3} px",
             records.len(),
-            pose.reprojection_rms_px
+            seen.reprojection_rms_px
         )?;
     }
     let truth = model.flange_from_gripper().inverse() * model.flange_from_camera();
+    write_poses(&file, &k, records, Some(&truth), out)
+}
+
+/// The 16 corners of the marker in its own frame (m), squares in marker order.
+pub(crate) fn target_corners() -> Vec<Vector2<f64>> {
+    let marker = MarkerModel::default();
+    (0..4).flat_map(|i| marker.square_corners(i)).collect()
+}
+
+/// One view of the marker.
+#[derive(Debug, Clone)]
+pub(crate) struct Observation {
+    /// Its 16 corners (px), undistorted when the camera has lens distortion.
+    pub corners: [Vector2<f64>; 16],
+    /// Its pose from them.
+    pub camera_from_target: Isometry3<f64>,
+    /// The pose's reprojection error (px RMS).
+    pub reprojection_rms_px: f64,
+}
+
+impl Observation {
+    /// The record of this view with the gripper at `base_from_gripper`, joints `q`.
+    pub fn record(&self, base_from_gripper: &Isometry3<f64>, q: &ArmJoints) -> PoseRecord {
+        PoseRecord {
+            joints: (*q).into(),
+            base_from_gripper: rows(base_from_gripper),
+            camera_from_target: rows(&self.camera_from_target),
+            corners_px: self.corners.iter().map(|c| [c.x, c.y]).collect(),
+        }
+    }
+}
+
+/// Finds the whole marker in `image` and its pose (the corners undistorted first when the
+/// camera has `distortion`).
+pub(crate) fn observe(
+    image: &image::GrayImage,
+    k: &Intrinsics,
+    distortion: Option<&hvs_control::distortion::Distortion>,
+) -> anyhow::Result<Observation> {
+    let marker = MarkerModel::default();
+    let found = detect(image, &marker, &DetectorConfig::default())
+        .map_err(|e| anyhow::anyhow!("the marker is not found: {e}"))?;
+    let seen: Vec<Vector2<f64>> = found.all_corners().copied().collect();
+    let mut corners: [Vector2<f64>; 16] = seen
+        .try_into()
+        .map_err(|_| anyhow::anyhow!("the marker is only partly visible"))?;
+    if let Some(d) = distortion {
+        corners = d
+            .undistort_pixels(k, &corners)
+            .context("a corner lies where the lens model does not invert")?;
+    }
+    let pose = solve_planar_pose(
+        &target_corners(),
+        &corners,
+        k,
+        None,
+        &PoseSettings::default(),
+    )?;
+    Ok(Observation {
+        corners,
+        camera_from_target: pose.camera_from_marker,
+        reprojection_rms_px: pose.reprojection_rms_px,
+    })
+}
+
+/// Writes `hand_eye_poses.json` (creating its directory).
+pub(crate) fn write_poses(
+    file: &Path,
+    k: &Intrinsics,
+    poses: Vec<PoseRecord>,
+    truth: Option<&Isometry3<f64>>,
+    out: &mut dyn Write,
+) -> anyhow::Result<()> {
     let data = PosesFile {
         intrinsics: [
             k.fx,
@@ -183,12 +244,14 @@ pub fn collect_sim(
             f64::from(k.width),
             f64::from(k.height),
         ],
-        target_corners_m: target.iter().map(|c| [c.x, c.y]).collect(),
-        poses: records,
-        true_gripper_from_camera: Some(rows(&truth)),
+        target_corners_m: target_corners().iter().map(|c| [c.x, c.y]).collect(),
+        poses,
+        true_gripper_from_camera: truth.map(rows),
     };
-    std::fs::create_dir_all(dir).with_context(|| format!("cannot create {}", dir.display()))?;
-    std::fs::write(&file, serde_json::to_string_pretty(&data)?)
+    if let Some(dir) = file.parent() {
+        std::fs::create_dir_all(dir).with_context(|| format!("cannot create {}", dir.display()))?;
+    }
+    std::fs::write(file, serde_json::to_string_pretty(&data)?)
         .with_context(|| format!("cannot write {}", file.display()))?;
     writeln!(out, "wrote {}", file.display())?;
     Ok(())

@@ -252,13 +252,28 @@ pub enum CalibrateCommand {
 
 /// `hvs calibrate collect`.
 #[derive(Debug, Args)]
+#[command(group(clap::ArgGroup::new("where").required(true).args(["sim", "config"])))]
 pub struct CollectArgs {
     /// Collect on the simulator, from this scenario (default: the embedded paper scenario).
-    #[arg(long, value_name = "SCENARIO.toml", num_args = 0..=1, required = true)]
+    #[arg(long, value_name = "SCENARIO.toml", num_args = 0..=1)]
     pub sim: Option<Option<PathBuf>>,
+    /// Collect on the robot of this robot.toml: its UR moves, its camera looks (start with the
+    /// camera seeing the whole marker, 0.4 to 2 m away).
+    #[arg(long, value_name = "ROBOT.toml")]
+    pub config: Option<PathBuf>,
+    /// With --config: connect read-only, look at the marker, print the planned poses; move
+    /// nothing, write nothing.
+    #[arg(long, requires = "config")]
+    pub dry_run: bool,
+    /// With --config: the fastest a joint moves (rad/s, at most 0.5).
+    #[arg(long, value_name = "RAD_S", default_value_t = 0.3, requires = "config")]
+    pub max_joint_speed: f64,
     /// Number of poses.
     #[arg(long, default_value_t = 15)]
     pub poses: usize,
+    /// The seed of the planned poses.
+    #[arg(long, default_value_t = 1)]
+    pub seed: u64,
     /// Output directory.
     #[arg(long, value_name = "DIR")]
     pub out: PathBuf,

@@ -66,12 +66,32 @@ pub fn run(cli: &cli::Cli, out: &mut dyn Write) -> anyhow::Result<Outcome> {
         }
         cli::Command::Camera(cli::CameraCommand::Record(args)) => done(record::run(args, out)),
         cli::Command::Robot(args) => robot::run(args, out),
-        cli::Command::Calibrate(cli::CalibrateCommand::Collect(args)) => {
-            let scenario = snapshot::load_scenario(args.sim.as_ref().and_then(|s| s.as_deref()))?;
-            done(calibrate::collect_sim(
-                &scenario, args.poses, &args.out, args.force, out,
-            ))
-        }
+        cli::Command::Calibrate(cli::CalibrateCommand::Collect(args)) => match &args.config {
+            Some(path) => {
+                let loaded = robot::config::load(path, None)?;
+                let options = robot::CollectOptions {
+                    poses: args.poses,
+                    max_joint_speed: args.max_joint_speed,
+                    dry_run: args.dry_run,
+                    out: args.out.clone(),
+                    force: args.force,
+                    seed: args.seed,
+                };
+                done(robot::collect(
+                    &loaded,
+                    &options,
+                    robot::interrupt_flag()?,
+                    out,
+                ))
+            }
+            None => {
+                let scenario =
+                    snapshot::load_scenario(args.sim.as_ref().and_then(|s| s.as_deref()))?;
+                done(calibrate::collect_sim(
+                    &scenario, args.poses, &args.out, args.force, out,
+                ))
+            }
+        },
         cli::Command::Calibrate(cli::CalibrateCommand::HandEye(args)) => {
             let method = match args.method {
                 cli::HandEyeMethodName::Tsai => hvs_control::calibration::HandEyeMethod::Tsai,

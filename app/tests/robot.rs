@@ -621,6 +621,36 @@ fn bad_input_is_a_clear_error_and_nothing_moves() {
         ),
         "nope.toml",
     );
+    // Camera sources: a V4L2 device that is not one, a format it cannot have, a calibration
+    // file that is not one.
+    let emulator = emulator_with(&paper(), None);
+    assert_set_up_error(
+        &robot_toml(
+            &dir,
+            &emulator,
+            "[camera]\nsource = { v4l2 = { device = \"/dev/null\" } }\n",
+        ),
+        "/dev/null is not a V4L2 video capture device",
+    );
+    emulator.shutdown();
+    assert_set_up_error(
+        &write(
+            "v4l2.toml",
+            "[arm]\nur = \"h\"\n[camera]\nsource = { v4l2 = { device = \"/dev/video0\", format = \"h264\" } }\n",
+        ),
+        "line 4, key `camera.source`: v4l2: `h264`: expected yuyv, uyvy, mjpeg or grey",
+    );
+    write(
+        "bad.yaml",
+        "camera_matrix: {rows: 3, cols: 3, data: [1, 2]}\n",
+    );
+    assert_set_up_error(
+        &write(
+            "calib.toml",
+            "[arm]\nur = \"h\"\n[camera]\ncalibration = \"bad.yaml\"\n",
+        ),
+        "line 4, key `camera.calibration`",
+    );
     // A host that does not resolve, a port nobody listens on.
     assert_set_up_error(
         &write("host.toml", "[arm]\nur = \"no-such-host.invalid\"\n"),
@@ -1129,5 +1159,168 @@ fn a_dry_run_replays_recorded_frames() {
         run.periods.iter().all(|p| p.sequence.is_none()),
         "a dry run sends nothing"
     );
+    emulator.shutdown();
+}
+
+/// The emulated arm has not moved from `start` (beyond its sag under gravity while held).
+fn assert_still(emulator: &UrEmulator, start: &[f64; 6]) {
+    let q = emulator.arm_reading().q;
+    let off = (0..6).map(|j| (q[j] - start[j]).abs()).fold(0.0, f64::max);
+    assert!(off < 2e-3, "the arm moved {off} rad: {q:?} from {start:?}");
+    assert_ne!(
+        mode(emulator),
+        Some(MODE_SPEEDJ),
+        "a speed command went out"
+    );
+}
+
+fn hvs_cli(args: &[&str]) -> anyhow::Result<String> {
+    use clap::Parser;
+    let cli = hvs::cli::Cli::try_parse_from(args)?;
+    let mut out = Vec::new();
+    hvs::run(&cli, &mut out)?;
+    Ok(String::from_utf8(out).unwrap())
+}
+
+#[test]
+fn calibrate_collect_moves_the_ur_and_the_hand_eye_recovers_the_mount() {
+    let _serial = serial();
+    let dir = temp("collect");
+    // The base 1.6 m in front of the marker, facing it; the arm at the grasp joints (the camera
+    // pitched up at the board).
+    let mut s = paper();
+    let [mx, my, _] = s.marker.centre;
+    let yaw = s.marker.yaw;
+    s.robot.base = [
+        mx + 1.6 * yaw.cos(),
+        my + 1.6 * yaw.sin(),
+        yaw + std::f64::consts::PI,
+    ];
+    s.robot.joints = s.goal.joints;
+    std::fs::write(
+        dir.join("cell.toml"),
+        format!(
+            "[robot]\nbase = {:?}\njoints = {:?}\n",
+            s.robot.base, s.robot.joints
+        ),
+    )
+    .unwrap();
+    let emulator = emulator_with(&s, None);
+    let config = robot_toml(&dir, &emulator, "[scene]\nscenario = \"cell.toml\"\n");
+    let config = config.display().to_string();
+    let out = dir.join("poses");
+    let out_s = out.display().to_string();
+    let collect = |extra: &[&str]| {
+        let mut args = vec![
+            "hvs",
+            "calibrate",
+            "collect",
+            "--config",
+            &config,
+            "--poses",
+            "12",
+            "--out",
+            &out_s,
+        ];
+        args.extend_from_slice(extra);
+        hvs_cli(&args)
+    };
+    let start = emulator.arm_reading().q;
+
+    // A dry run plans and moves nothing.
+    let said = collect(&["--dry-run"]).unwrap();
+    println!("{said}");
+    assert!(said.contains("pose 12") && said.contains("dry run: nothing moved"));
+    assert!(!out.join("hand_eye_poses.json").exists());
+    assert_still(&emulator, &start);
+
+    let began = Instant::now();
+    let said = collect(&[]).unwrap();
+    println!("{said}collected in {:.1} s", began.elapsed().as_secs_f64());
+    assert!(said.contains("pose 12: marker at"), "{said}");
+    // The arm is back where it started, at rest.
+    let end = emulator.arm_reading();
+    let off = (0..6)
+        .map(|j| (end.q[j] - start[j]).abs())
+        .fold(0.0, f64::max);
+    assert!(off < 2e-3, "{:?} from {start:?}", end.q);
+    // It refuses to overwrite the poses.
+    let e = collect(&[]).unwrap_err();
+    assert!(format!("{e:#}").contains("pass --force"), "{e:#}");
+
+    let poses = out.display().to_string();
+    let text = hvs_cli(&["hvs", "calibrate", "hand-eye", &poses, "--json"]).unwrap();
+    let v: serde_json::Value = serde_json::from_str(&text).unwrap();
+    let t = v["error_to_truth"]["translation_m"].as_f64().unwrap();
+    let r = v["error_to_truth"]["rotation_rad"].as_f64().unwrap();
+    println!(
+        "hand-eye from the UR's poses: {:.3} mm, {:.4}° from the URDF's mount; RMS {:.3} px",
+        t * 1e3,
+        r.to_degrees(),
+        v["rms_px"].as_f64().unwrap()
+    );
+    assert!(t < 1e-3 && r < 0.1f64.to_radians(), "{t} m, {r} rad");
+    emulator.shutdown();
+}
+
+#[test]
+fn calibrate_collect_errors_are_clear_and_nothing_moves() {
+    let _serial = serial();
+    let dir = temp("collect-bad");
+    let emulator = emulator_with(&paper(), None);
+    let start = emulator.arm_reading().q;
+    let out = dir.join("poses").display().to_string();
+    // The paper's start: the marker 2.2 m away at the image's edge; most poses around it lose
+    // the marker.
+    let frames = robot_toml(&dir, &emulator, "[camera]\nsource = { frames = \"rec\" }\n");
+    let e = hvs_cli(&[
+        "hvs",
+        "calibrate",
+        "collect",
+        "--config",
+        &frames.display().to_string(),
+        "--out",
+        &out,
+    ])
+    .unwrap_err();
+    assert!(format!("{e:#}").contains("needs a live camera"), "{e:#}");
+    for (args, needle) in [
+        (&["--poses", "2"][..], "--poses 2: must be 3 to 200"),
+        (&["--max-joint-speed", "2"][..], "must be in (0, 0.5] rad/s"),
+    ] {
+        let config = robot_toml(&dir, &emulator, "");
+        let config = config.display().to_string();
+        let mut all = vec![
+            "hvs",
+            "calibrate",
+            "collect",
+            "--config",
+            &config,
+            "--out",
+            &out,
+        ];
+        all.extend_from_slice(args);
+        let e = hvs_cli(&all).unwrap_err();
+        assert!(format!("{e:#}").contains(needle), "{args:?}: {e:#}");
+    }
+    // A V4L2 camera that is not one.
+    let v4l2 = robot_toml(
+        &dir,
+        &emulator,
+        "[camera]\nsource = { v4l2 = { device = \"/dev/null\" } }\n",
+    );
+    let e = hvs_cli(&[
+        "hvs",
+        "calibrate",
+        "collect",
+        "--config",
+        &v4l2.display().to_string(),
+        "--out",
+        &out,
+    ])
+    .unwrap_err();
+    assert!(format!("{e:#}").contains("/dev/null"), "{e:#}");
+    println!("v4l2 /dev/null: {e:#}");
+    assert_still(&emulator, &start);
     emulator.shutdown();
 }

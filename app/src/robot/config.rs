@@ -87,6 +87,78 @@ pub enum CameraSource {
     /// --frames` and `hvs camera record` write) played back at its recorded rate, relative to
     /// robot.toml; dry runs only (a recording does not see the arm move).
     Frames(PathBuf),
+    /// `{ v4l2 = { device = "/dev/video0", ... } }`: a V4L2/UVC camera on this computer.
+    V4l2(V4l2Source),
+}
+
+/// `[camera] source = { v4l2 = { ... } }`.
+#[derive(Debug, Clone, PartialEq, Eq, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct V4l2Source {
+    /// The device (`/dev/video0`).
+    pub device: PathBuf,
+    /// `[width, height]` asked of the device (px; both eyes of a side-by-side stereo camera)
+    /// (default: the scene camera's size, twice as wide with `left_eye`).
+    pub size: Option<[u32; 2]>,
+    /// `"yuyv"` (default), `"uyvy"`, `"mjpeg"` or `"grey"`.
+    #[serde(default = "default_v4l2_format")]
+    pub format: String,
+    /// Frames per second asked of the device (default: its current rate).
+    pub fps: Option<u32>,
+    /// Keep the left half only: the left eye of a side-by-side stereo camera such as a ZED in
+    /// UVC mode (default: false).
+    #[serde(default)]
+    pub left_eye: bool,
+}
+
+fn default_v4l2_format() -> String {
+    "yuyv".into()
+}
+
+impl V4l2Source {
+    /// The driver's settings for frames of `width` x `height` after the crop (the scene
+    /// camera's size).
+    pub fn driver_config(
+        &self,
+        width: u32,
+        height: u32,
+    ) -> anyhow::Result<hvs_hardware::camera::v4l2::V4l2Config> {
+        use hvs_hardware::camera::decode::Crop;
+        let format =
+            hvs_hardware::camera::v4l2::PixelFormat::parse(&self.format).ok_or_else(|| {
+                anyhow::anyhow!("`{}`: expected yuyv, uyvy, mjpeg or grey", self.format)
+            })?;
+        let crop = if self.left_eye {
+            Crop::LeftHalf
+        } else {
+            Crop::Whole
+        };
+        let [w, h] = self
+            .size
+            .unwrap_or([if self.left_eye { 2 * width } else { width }, height]);
+        if w == 0 || h == 0 || w > 16384 || h > 16384 {
+            anyhow::bail!("size [{w}, {h}]: each must be 1 to 16384 px");
+        }
+        if self.left_eye && w % 2 != 0 {
+            anyhow::bail!("left_eye needs an even width, got {w}");
+        }
+        if (crop.width(w), h) != (width, height) {
+            anyhow::bail!(
+                "the device's {w}x{h}{} frames are not the scene camera's {width}x{height} \
+                 (its intrinsics): set [camera] calibration or the scenario's [camera] size",
+                if self.left_eye { " (left half)" } else { "" },
+            );
+        }
+        Ok(hvs_hardware::camera::v4l2::V4l2Config {
+            device: self.device.clone(),
+            width: w,
+            height: h,
+            format,
+            fps: self.fps,
+            crop,
+            buffers: 4,
+        })
+    }
 }
 
 /// Where the base is.
@@ -187,6 +259,10 @@ pub struct CameraSection {
     /// (default: false).
     #[serde(default)]
     pub publish_sim: bool,
+    /// A calibration file (OpenCV YAML/JSON, ROS `camera_info` YAML; relative to robot.toml):
+    /// the real camera's intrinsics, size and lens distortion, in place of the scenario's
+    /// `[camera]` ones (default: the scenario's).
+    pub calibration: Option<PathBuf>,
     /// The hand-eye transform, as `hvs calibrate hand-eye` writes it (default: the URDF's).
     pub hand_eye: Option<HandEye>,
 }
@@ -203,6 +279,7 @@ impl Default for CameraSection {
             qos: best_effort(),
             loopback: false,
             publish_sim: false,
+            calibration: None,
             hand_eye: None,
         }
     }
@@ -433,10 +510,15 @@ pub fn parse(text: &str, path: &Path, method: Option<LawName>) -> anyhow::Result
             format!("must be 0 to 232, got {}", cam.domain_id),
         ));
     }
-    if let CameraSource::Frames(dir) = &mut config.camera.source
-        && dir.is_relative()
-    {
-        *dir = path.parent().unwrap_or(Path::new(".")).join(&*dir);
+    let relative = |p: &Path| {
+        if p.is_relative() {
+            path.parent().unwrap_or(Path::new(".")).join(p)
+        } else {
+            p.to_path_buf()
+        }
+    };
+    if let CameraSource::Frames(dir) = &mut config.camera.source {
+        *dir = relative(dir);
     }
     let method = match (method, config.servo.method.as_deref()) {
         (Some(m), _) => hvs_sim::Method::from(m),
@@ -451,17 +533,38 @@ pub fn parse(text: &str, path: &Path, method: Option<LawName>) -> anyhow::Result
             ));
         }
     };
-    let scenario = match &config.scene.scenario {
+    let mut scenario = match &config.scene.scenario {
         None => Scenario::default(),
-        Some(p) => {
-            let p = if p.is_relative() {
-                path.parent().unwrap_or(Path::new(".")).join(p)
-            } else {
-                p.clone()
-            };
-            Scenario::from_file(&p)?
-        }
+        Some(p) => Scenario::from_file(&relative(p))?,
     };
+    if let Some(file) = &mut config.camera.calibration {
+        *file = relative(file);
+        let text = std::fs::read_to_string(&*file).map_err(|e| {
+            f(
+                "camera",
+                "calibration",
+                format!("cannot read {}: {e}", file.display()),
+            )
+        })?;
+        let size = (scenario.camera.size[0], scenario.camera.size[1]);
+        let c = hvs_control::camera_file::read_camera_calibration(
+            &text,
+            &file.display().to_string(),
+            Some(size),
+        )
+        .map_err(|e| f("camera", "calibration", e.to_string()))?;
+        let k = c.intrinsics;
+        scenario.camera.intrinsics = [k.fx, k.fy, k.cx, k.cy];
+        scenario.camera.size = [k.width, k.height];
+        scenario.camera.distortion = c.distortion.map_or([0.0; 5], |d| d.coefficients());
+        scenario
+            .validate()
+            .map_err(|e| f("camera", "calibration", e.to_string()))?;
+    }
+    if let CameraSource::V4l2(v) = &config.camera.source {
+        v.driver_config(scenario.camera.size[0], scenario.camera.size[1])
+            .map_err(|e| f("camera", "source", format!("v4l2: {e}")))?;
+    }
     Ok(LoadedConfig {
         config,
         scenario,
@@ -582,5 +685,72 @@ mod tests {
             .config
             .camera;
         assert_eq!(c.source, CameraSource::Frames(Path::new("cell/rec").into()));
+    }
+
+    #[test]
+    fn a_v4l2_camera_and_a_calibration_file_are_read() {
+        let dir = std::env::temp_dir().join(format!("hvs-config-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        // A ZED's left eye at HD720 in UVC mode: 2560x720 side by side.
+        std::fs::write(
+            dir.join("zed.yaml"),
+            "image_width: 1280\nimage_height: 720\ncamera_matrix:\n  rows: 3\n  cols: 3\n  \
+             data: [700, 0, 640.5, 0, 701, 360.5, 0, 0, 1]\ndistortion_model: plumb_bob\n\
+             distortion_coefficients:\n  rows: 1\n  cols: 5\n  data: [-0.17, 0.027, 0.0, 0.0, 0.0]\n",
+        )
+        .unwrap();
+        let text = "[arm]\nur = \"h\"\n[camera]\ncalibration = \"zed.yaml\"\n\
+                    source = { v4l2 = { device = \"/dev/video2\", left_eye = true, fps = 30 } }\n";
+        let loaded = parse(text, &dir.join("robot.toml"), None).unwrap();
+        let CameraSource::V4l2(v) = &loaded.config.camera.source else {
+            panic!("{:?}", loaded.config.camera.source);
+        };
+        let driver = v.driver_config(1280, 720).unwrap();
+        assert_eq!(
+            (driver.width, driver.height, driver.fps),
+            (2560, 720, Some(30))
+        );
+        assert_eq!(driver.crop, hvs_hardware::camera::decode::Crop::LeftHalf);
+        assert_eq!(
+            loaded.scenario.camera.intrinsics,
+            [700.0, 701.0, 640.5, 360.5]
+        );
+        assert_eq!(
+            loaded.scenario.camera.distortion,
+            [-0.17, 0.027, 0.0, 0.0, 0.0]
+        );
+        for (source, needle) in [
+            (
+                "{ v4l2 = { device = \"/dev/video0\", size = [641, 480], left_eye = true } }",
+                "left_eye needs an even width, got 641",
+            ),
+            (
+                "{ v4l2 = { device = \"/dev/video0\", size = [640, 480] } }",
+                "the device's 640x480 frames are not the scene camera's 1280x720",
+            ),
+            (
+                "{ v4l2 = { dev = \"/dev/video0\" } }",
+                "unknown field `dev`",
+            ),
+        ] {
+            let text = format!("[arm]\nur = \"h\"\n[camera]\nsource = {source}\n");
+            let e = parse(&text, Path::new("r.toml"), None)
+                .unwrap_err()
+                .to_string();
+            assert!(e.contains(needle), "{source}: {e}");
+        }
+        let e = parse(
+            "[arm]\nur = \"h\"\n[camera]\ncalibration = \"absent.yaml\"\n",
+            &dir.join("robot.toml"),
+            None,
+        )
+        .unwrap_err()
+        .to_string();
+        assert!(
+            e.contains("line 4, key `camera.calibration`: cannot read")
+                && e.contains("absent.yaml"),
+            "{e}"
+        );
+        let _ = std::fs::remove_dir_all(&dir);
     }
 }

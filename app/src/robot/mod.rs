@@ -28,13 +28,15 @@ use hvs_sim::{
     TaskSettings,
 };
 use serde::Serialize;
-use sources::{FramesSource, RosCameraLink, connect_base, connect_camera};
+use sources::{FramesSource, RosCameraLink, V4l2Source, connect_base, connect_camera};
 
+mod collect;
 pub mod config;
 mod report;
 mod sources;
 mod stack;
 
+pub use collect::{CollectOptions, collect};
 pub use config::{BaseSource, LoadedConfig, RobotConfig, SafetySection};
 pub use report::{ROBOT_FILES, robot_summary, run};
 pub use stack::{DdsBase, JointGuard, SentCommand};
@@ -226,6 +228,7 @@ pub struct RobotSession {
     camera: SimCamera,
     ros_camera: Option<RosCameraLink>,
     frames: Option<FramesSource>,
+    v4l2: Option<V4l2Source>,
     task: GraspTask,
     log: EpisodeLog,
     interrupt: Arc<AtomicBool>,
@@ -257,29 +260,7 @@ impl RobotSession {
     ) -> anyhow::Result<Self> {
         let c = &loaded.config;
         let model = crate::batch::model()?;
-        let mut arm_config = UrArmConfig::new(c.arm.ur.clone()).with_limits_from(model.arm())?;
-        arm_config.rtde_port = c.arm.rtde_port;
-        arm_config.secondary_port = c.arm.secondary_port;
-        arm_config.watchdog_hz = c.arm.watchdog_hz;
-        arm_config.stale_after = Duration::from_secs_f64(c.safety.stale_state_s);
-        arm_config.read_only = options.dry_run;
-        for limit in &mut arm_config.joint_speed_limits {
-            *limit *= options.speed_scale;
-        }
-        arm_config.validate()?;
-        let addr = format!("{}:{}", c.arm.ur, c.arm.rtde_port);
-        let arm =
-            UrArm::connect(arm_config).map_err(|e| anyhow::anyhow!("UR arm at {addr}: {e}"))?;
-        let state = arm
-            .state()
-            .map_err(|e| anyhow::anyhow!("UR arm at {addr}: {e}"))?;
-        if let Some(j) = state.actual_q.iter().position(|x| !x.is_finite()) {
-            anyhow::bail!(
-                "UR arm at {addr}: joint {} reported at {}",
-                j + 1,
-                state.actual_q[j]
-            );
-        }
+        let (arm, state, addr) = connect_arm(c, &model, options.dry_run, options.speed_scale)?;
         let mut scenario = loaded.scenario.clone();
         scenario.robot.joints = state.actual_q;
         let world = SimWorld::new(&scenario)?;
@@ -322,13 +303,35 @@ impl RobotSession {
             _ => None,
         };
         let ros_camera = match &c.camera.source {
-            config::CameraSource::Sim | config::CameraSource::Frames(_) => None,
+            config::CameraSource::Sim
+            | config::CameraSource::Frames(_)
+            | config::CameraSource::V4l2(_) => None,
             config::CameraSource::Ros2(topic) => Some(connect_camera(
                 &c.camera,
                 topic,
                 &camera,
                 c.safety.stale_frame_periods * scenario.servo.period,
             )?),
+        };
+        let v4l2 = match &c.camera.source {
+            config::CameraSource::V4l2(v) => {
+                use hvs_control::robot::Camera;
+                let k = camera.intrinsics();
+                let config = v.driver_config(k.width, k.height)?;
+                // Opened and closed here for a clear error before anything moves; opened again
+                // when the run starts, on its clock.
+                drop(
+                    hvs_hardware::camera::v4l2::V4l2Camera::open(&config, k, Instant::now())
+                        .map_err(|e| anyhow::anyhow!("camera: {e}"))?,
+                );
+                Some(V4l2Source {
+                    config,
+                    intrinsics: k,
+                    distortion: camera.distortion(),
+                    link: None,
+                })
+            }
+            _ => None,
         };
         let flange_from_camera = c
             .camera
@@ -345,33 +348,8 @@ impl RobotSession {
             EpisodeOptions::new(options.method),
             &settings,
         )?;
-        let guard = JointGuard {
-            limits: c.arm.joint_limits.unwrap_or_else(|| {
-                std::array::from_fn(|j| {
-                    let l = model.arm().joints()[j].limits;
-                    [l.lower, l.upper]
-                })
-            }),
-            margin_rad: c.safety.joint_limit_margin_rad,
-            lookahead_s: c.safety.lookahead_s,
-        };
-        if let Some(why) = guard.check(&state.actual_q, &[0.0; ARM_DOF]).or_else(|| {
-            guard
-                .limits
-                .iter()
-                .zip(&state.actual_q)
-                .position(|([lo, hi], q)| q < lo || q > hi)
-                .map(|j| {
-                    format!(
-                        "joint {} at {:.4} rad is outside its limits {:?}",
-                        j + 1,
-                        state.actual_q[j],
-                        guard.limits[j]
-                    )
-                })
-        }) {
-            anyhow::bail!("UR arm at {addr}: {why}");
-        }
+        let guard = joint_guard(c, &model);
+        check_start(&guard, &state.actual_q, &addr)?;
         let controller = arm.controller_version().to_string();
         Ok(Self {
             scenario,
@@ -384,6 +362,7 @@ impl RobotSession {
             camera,
             ros_camera,
             frames,
+            v4l2,
             task,
             log: EpisodeLog::new(),
             interrupt,
@@ -483,6 +462,15 @@ impl RobotSession {
                 ),
             }
         }
+        if let Some(v) = &mut self.v4l2
+            && let Err(e) = v.open(self.clock)
+        {
+            self.halt(
+                StopKind::DeviceError,
+                format!("camera: {e:#}"),
+                Instant::now(),
+            );
+        }
         let mut index = 0usize;
         while self.stop.is_none() {
             let t = index as f64 * self.period_secs();
@@ -553,8 +541,8 @@ impl RobotSession {
         self.camera.deliver(t);
         let newest = self.camera.newest_delivered_stamp().unwrap_or(0.0);
         let limit = self.safety.stale_frame_periods * period;
-        // With a ROS 2 camera, its frames' age is what counts (checked below).
-        if self.ros_camera.is_none() && t - newest > limit + 1e-9 {
+        // With a ROS 2 or V4L2 camera, its frames' age is what counts (checked below).
+        if self.ros_camera.is_none() && self.v4l2.is_none() && t - newest > limit + 1e-9 {
             return Err((
                 StopKind::StaleFrame,
                 format!(
@@ -569,6 +557,9 @@ impl RobotSession {
 
         if let Some(link) = &self.ros_camera {
             link.pass_on(&mut self.camera, limit)?;
+        }
+        if let Some(link) = self.v4l2.as_mut().and_then(|v| v.link.as_mut()) {
+            link.poll(limit)?;
         }
         if let Some(end) = self
             .frames
@@ -597,10 +588,12 @@ impl RobotSession {
             fault: std::cell::RefCell::new(None),
         };
         let frames = self.frames.as_mut().and_then(|f| f.camera.as_mut());
-        let step = match (&mut self.ros_camera, frames) {
-            (Some(link), _) => self.task.step(&mut stack, &mut link.camera),
-            (None, Some(frames)) => self.task.step(&mut stack, frames),
-            (None, None) => self.task.step(&mut stack, &mut self.camera),
+        let v4l2 = self.v4l2.as_mut().and_then(|v| v.link.as_mut());
+        let step = match (&mut self.ros_camera, frames, v4l2) {
+            (Some(link), _, _) => self.task.step(&mut stack, &mut link.camera),
+            (None, Some(frames), _) => self.task.step(&mut stack, frames),
+            (None, None, Some(v4l2)) => self.task.step(&mut stack, v4l2),
+            (None, None, None) => self.task.step(&mut stack, &mut self.camera),
         };
         let (sent, base, fault) = (stack.sent, stack.base, stack.fault.into_inner());
         if let Some(fault) = fault {
@@ -816,6 +809,75 @@ impl RobotSession {
             ros2_base: self.dds_base.is_some(),
         }
     }
+}
+
+/// Connects to the UR of `c` (read-only in a dry run: no program is uploaded), every joint
+/// speed limit times `speed_scale`; returns the arm, its first state and its address.
+fn connect_arm(
+    c: &RobotConfig,
+    model: &hvs_control::kinematics::MobileManipulator,
+    dry_run: bool,
+    speed_scale: f64,
+) -> anyhow::Result<(UrArm, hvs_hardware::ur::ArmState, String)> {
+    let mut arm_config = UrArmConfig::new(c.arm.ur.clone()).with_limits_from(model.arm())?;
+    arm_config.rtde_port = c.arm.rtde_port;
+    arm_config.secondary_port = c.arm.secondary_port;
+    arm_config.watchdog_hz = c.arm.watchdog_hz;
+    arm_config.stale_after = Duration::from_secs_f64(c.safety.stale_state_s);
+    arm_config.read_only = dry_run;
+    for limit in &mut arm_config.joint_speed_limits {
+        *limit *= speed_scale;
+    }
+    arm_config.validate()?;
+    let addr = format!("{}:{}", c.arm.ur, c.arm.rtde_port);
+    let arm = UrArm::connect(arm_config).map_err(|e| anyhow::anyhow!("UR arm at {addr}: {e}"))?;
+    let state = arm
+        .state()
+        .map_err(|e| anyhow::anyhow!("UR arm at {addr}: {e}"))?;
+    if let Some(j) = state.actual_q.iter().position(|x| !x.is_finite()) {
+        anyhow::bail!(
+            "UR arm at {addr}: joint {} reported at {}",
+            j + 1,
+            state.actual_q[j]
+        );
+    }
+    Ok((arm, state, addr))
+}
+
+/// The joint-limit guard of `c` (its `[arm] joint_limits`, or the URDF's).
+fn joint_guard(c: &RobotConfig, model: &hvs_control::kinematics::MobileManipulator) -> JointGuard {
+    JointGuard {
+        limits: c.arm.joint_limits.unwrap_or_else(|| {
+            std::array::from_fn(|j| {
+                let l = model.arm().joints()[j].limits;
+                [l.lower, l.upper]
+            })
+        }),
+        margin_rad: c.safety.joint_limit_margin_rad,
+        lookahead_s: c.safety.lookahead_s,
+    }
+}
+
+/// Refuses to start with a joint outside its limits or within the guard's margin of one.
+fn check_start(guard: &JointGuard, q: &[f64; ARM_DOF], addr: &str) -> anyhow::Result<()> {
+    if let Some(why) = guard.check(q, &[0.0; ARM_DOF]).or_else(|| {
+        guard
+            .limits
+            .iter()
+            .zip(q)
+            .position(|([lo, hi], q)| q < lo || q > hi)
+            .map(|j| {
+                format!(
+                    "joint {} at {:.4} rad is outside its limits {:?}",
+                    j + 1,
+                    q[j],
+                    guard.limits[j]
+                )
+            })
+    }) {
+        anyhow::bail!("UR arm at {addr}: {why}");
+    }
+    Ok(())
 }
 
 fn interrupted() -> (StopKind, String) {

@@ -35,6 +35,11 @@ pub(super) struct FramesSource {
 const FRAME_ECHO_S: f64 = 0.1;
 
 impl RosCameraLink {
+    /// Whether the local renderer's frames are published on the topic (`publish_sim`).
+    pub(super) fn publishes_sim(&self) -> bool {
+        self.publisher.is_some()
+    }
+
     /// With `publish_sim`: publishes the frame the local camera delivered this period and waits
     /// for it to come back. Then checks the newest frame's age against `limit_s`.
     pub(super) fn pass_on(
@@ -188,4 +193,120 @@ pub(super) fn connect_base(
         base,
         world_from_odom,
     })
+}
+
+/// A V4L2 camera's set-up, opened when the run starts (its frames are stamped on the run's
+/// clock).
+pub(super) struct V4l2Source {
+    pub(super) config: hvs_hardware::camera::v4l2::V4l2Config,
+    pub(super) intrinsics: hvs_control::camera::Intrinsics,
+    pub(super) distortion: Option<hvs_control::distortion::Distortion>,
+    pub(super) link: Option<V4l2Link>,
+}
+
+/// An open V4L2 camera and the newest frame it gave, for the loop to take.
+pub(super) struct V4l2Link {
+    camera: hvs_hardware::camera::v4l2::V4l2Camera,
+    pending: Option<hvs_control::robot::Frame>,
+    newest_s: Option<f64>,
+    clock: Instant,
+}
+
+impl V4l2Source {
+    /// Opens the device on `clock` and waits for its first frame.
+    pub(super) fn open(&mut self, clock: Instant) -> anyhow::Result<()> {
+        let where_ = format!("V4L2 camera {}", self.config.device.display());
+        let camera =
+            hvs_hardware::camera::v4l2::V4l2Camera::open(&self.config, self.intrinsics, clock)
+                .map_err(|e| anyhow::anyhow!("{e}"))?
+                .with_distortion(self.distortion);
+        let mut link = V4l2Link {
+            camera,
+            pending: None,
+            newest_s: None,
+            clock,
+        };
+        let deadline = Instant::now() + Duration::from_secs_f64(FIRST_FRAME_S);
+        while link.newest_s.is_none() {
+            link.read().map_err(|(_, why)| anyhow::anyhow!("{why}"))?;
+            if Instant::now() >= deadline {
+                anyhow::bail!("{where_}: no frame within {FIRST_FRAME_S} s of starting it");
+            }
+            std::thread::sleep(Duration::from_millis(2));
+        }
+        self.link = Some(link);
+        Ok(())
+    }
+}
+
+impl V4l2Link {
+    /// Takes the newest frame the driver has, if a new one came.
+    fn read(&mut self) -> Result<(), (StopKind, String)> {
+        match self.camera.read() {
+            Ok(Some(frame)) => {
+                self.newest_s = Some(frame.stamp_secs);
+                self.pending = Some(frame);
+                Ok(())
+            }
+            Ok(None) => Ok(()),
+            Err(e) => Err((StopKind::DeviceError, format!("camera: {e}"))),
+        }
+    }
+
+    /// Reads the driver, then checks the newest frame's age against `limit_s`.
+    pub(super) fn poll(&mut self, limit_s: f64) -> Result<(), (StopKind, String)> {
+        self.read()?;
+        let now = self.clock.elapsed().as_secs_f64();
+        let newest = self.newest_s.unwrap_or(f64::NEG_INFINITY);
+        if now - newest > limit_s + 1e-9 {
+            return Err((
+                StopKind::StaleFrame,
+                format!(
+                    "V4L2 camera: the newest frame was captured {:.0} ms ago, more than {:.0} ms",
+                    (now - newest) * 1e3,
+                    limit_s * 1e3
+                ),
+            ));
+        }
+        Ok(())
+    }
+
+    /// Waits up to `timeout` for a frame captured at or after `since_s` (s on the run's clock).
+    pub(super) fn frame_after(
+        &mut self,
+        since_s: f64,
+        timeout: Duration,
+    ) -> Result<hvs_control::robot::Frame, (StopKind, String)> {
+        let deadline = Instant::now() + timeout;
+        loop {
+            self.read()?;
+            if let Some(frame) = self.pending.take_if(|f| f.stamp_secs >= since_s) {
+                return Ok(frame);
+            }
+            if Instant::now() >= deadline {
+                return Err((
+                    StopKind::StaleFrame,
+                    format!(
+                        "V4L2 camera: no frame within {:.1} s",
+                        timeout.as_secs_f64()
+                    ),
+                ));
+            }
+            std::thread::sleep(Duration::from_millis(2));
+        }
+    }
+}
+
+impl hvs_control::robot::Camera for V4l2Link {
+    fn intrinsics(&self) -> hvs_control::camera::Intrinsics {
+        self.camera.intrinsics()
+    }
+
+    fn distortion(&self) -> Option<hvs_control::distortion::Distortion> {
+        self.camera.distortion()
+    }
+
+    fn latest_frame(&mut self) -> hvs_control::Result<Option<hvs_control::robot::Frame>> {
+        Ok(self.pending.take())
+    }
 }

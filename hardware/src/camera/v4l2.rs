@@ -197,6 +197,10 @@ struct Mapping {
     len: usize,
 }
 
+// SAFETY: a mapping of the device's buffer that only its camera reads, through `&mut self`;
+// the memory has no thread affinity, so the camera may move to another thread.
+unsafe impl Send for Mapping {}
+
 impl V4l2Camera {
     /// Opens and starts `config.device`; frames are stamped on the session clock that started
     /// at `clock`. `intrinsics` are those of the decoded (cropped) frames.
