@@ -153,16 +153,7 @@ pub fn run(args: &EmulateUrArgs, out: &mut dyn Write) -> anyhow::Result<()> {
         }
     )?;
     out.flush()?;
-    let started = Instant::now();
-    loop {
-        std::thread::sleep(Duration::from_millis(50));
-        if args
-            .seconds
-            .is_some_and(|s| started.elapsed().as_secs_f64() >= s)
-        {
-            break;
-        }
-    }
+    serve_for(args.seconds);
     emulator.shutdown();
     Ok(())
 }
@@ -273,16 +264,7 @@ pub fn run_base(args: &EmulateBaseArgs, out: &mut dyn Write) -> anyhow::Result<(
         args.odom_rate_hz
     )?;
     out.flush()?;
-    let started = Instant::now();
-    loop {
-        std::thread::sleep(Duration::from_millis(50));
-        if args
-            .seconds
-            .is_some_and(|s| started.elapsed().as_secs_f64() >= s)
-        {
-            break;
-        }
-    }
+    serve_for(args.seconds);
     writeln!(
         out,
         "hvs emulate base: {} Twists received, {} odometry messages sent",
@@ -291,4 +273,12 @@ pub fn run_base(args: &EmulateBaseArgs, out: &mut dyn Write) -> anyhow::Result<(
     )?;
     emulator.shutdown();
     Ok(())
+}
+
+/// Returns after `seconds`, or never (the emulator serves until the process is stopped).
+fn serve_for(seconds: Option<f64>) {
+    let started = Instant::now();
+    while seconds.is_none_or(|s| started.elapsed().as_secs_f64() < s) {
+        std::thread::sleep(Duration::from_millis(50));
+    }
 }

@@ -1270,26 +1270,8 @@ fn calibrate_collect_errors_are_clear_and_nothing_moves() {
     let emulator = emulator_with(&paper(), None);
     let start = emulator.arm_reading().q;
     let out = dir.join("poses").display().to_string();
-    // The paper's start: the marker 2.2 m away at the image's edge; most poses around it lose
-    // the marker.
-    let frames = robot_toml(&dir, &emulator, "[camera]\nsource = { frames = \"rec\" }\n");
-    let e = hvs_cli(&[
-        "hvs",
-        "calibrate",
-        "collect",
-        "--config",
-        &frames.display().to_string(),
-        "--out",
-        &out,
-    ])
-    .unwrap_err();
-    assert!(format!("{e:#}").contains("needs a live camera"), "{e:#}");
-    for (args, needle) in [
-        (&["--poses", "2"][..], "--poses 2: must be 3 to 200"),
-        (&["--max-joint-speed", "2"][..], "must be in (0, 0.5] rad/s"),
-    ] {
-        let config = robot_toml(&dir, &emulator, "");
-        let config = config.display().to_string();
+    let collect = |extra: &str, args: &[&str]| {
+        let config = robot_toml(&dir, &emulator, extra).display().to_string();
         let mut all = vec![
             "hvs",
             "calibrate",
@@ -1300,27 +1282,31 @@ fn calibrate_collect_errors_are_clear_and_nothing_moves() {
             &out,
         ];
         all.extend_from_slice(args);
-        let e = hvs_cli(&all).unwrap_err();
-        assert!(format!("{e:#}").contains(needle), "{args:?}: {e:#}");
+        format!("{:#}", hvs_cli(&all).unwrap_err())
+    };
+    for (extra, args, needle) in [
+        (
+            "[camera]\nsource = { frames = \"rec\" }\n",
+            &[][..],
+            "needs a live camera",
+        ),
+        ("", &["--poses", "2"][..], "--poses 2: must be 3 to 200"),
+        (
+            "",
+            &["--max-joint-speed", "2"][..],
+            "must be in (0, 0.5] rad/s",
+        ),
+        // A V4L2 camera that is not one.
+        (
+            "[camera]\nsource = { v4l2 = { device = \"/dev/null\" } }\n",
+            &[][..],
+            "/dev/null is not a V4L2 video capture device",
+        ),
+    ] {
+        let e = collect(extra, args);
+        println!("{extra}{args:?}: {e}");
+        assert!(e.contains(needle), "{extra}{args:?}: {e}");
     }
-    // A V4L2 camera that is not one.
-    let v4l2 = robot_toml(
-        &dir,
-        &emulator,
-        "[camera]\nsource = { v4l2 = { device = \"/dev/null\" } }\n",
-    );
-    let e = hvs_cli(&[
-        "hvs",
-        "calibrate",
-        "collect",
-        "--config",
-        &v4l2.display().to_string(),
-        "--out",
-        &out,
-    ])
-    .unwrap_err();
-    assert!(format!("{e:#}").contains("/dev/null"), "{e:#}");
-    println!("v4l2 /dev/null: {e:#}");
     assert_still(&emulator, &start);
     emulator.shutdown();
 }

@@ -21,18 +21,7 @@ fn nodes(domain: u16) -> (RosNode, RosNode) {
     (node("hvs").unwrap(), node("peer").unwrap())
 }
 
-fn poll<T>(timeout: Duration, mut f: impl FnMut() -> Option<T>) -> Option<T> {
-    let deadline = Instant::now() + timeout;
-    loop {
-        if let Some(x) = f() {
-            return Some(x);
-        }
-        if Instant::now() >= deadline {
-            return None;
-        }
-        std::thread::sleep(Duration::from_millis(1));
-    }
-}
+use crate::common::poll;
 
 fn started(domain: u16, start: BasePose) -> (RosBase, BaseEmulator) {
     let (hvs, peer) = nodes(domain);
