@@ -434,7 +434,6 @@ pub fn run(args: &BatchArgs, out: &mut dyn Write) -> anyhow::Result<Outcome> {
     let frames_dir = dir.join("frames");
     let (tx, rx) = mpsc::channel::<EpisodeRecord>();
     let failed_frames: Mutex<Vec<String>> = Mutex::new(Vec::new());
-    static GL_TEARDOWN: Mutex<()> = Mutex::new(());
     std::thread::scope(|scope| -> anyhow::Result<()> {
         for _ in 0..jobs.min(total.max(1)) {
             let tx = tx.clone();
@@ -464,10 +463,7 @@ pub fn run(args: &BatchArgs, out: &mut dyn Write) -> anyhow::Result<Outcome> {
                         break;
                     }
                 }
-                // The workers' GL devices are torn down one at a time: two at once, in two
-                // threads, crashed Mesa's EGL once in our tests (a double free as the batch
-                // ended).
-                let _one_at_a_time = GL_TEARDOWN.lock();
+                // The renderer releases its GPU objects one renderer at a time, process-wide.
                 drop(renderer);
             });
         }

@@ -145,6 +145,16 @@ pub struct RenderedFrame {
 
 /// A headless renderer of fixed size.
 pub struct Renderer {
+    gpu: OneAtATime<Gpu>,
+    vertex_capacity: u64,
+    width: u32,
+    height: u32,
+    adapter: String,
+    errors: Arc<Mutex<Vec<String>>>,
+}
+
+/// The renderer's GPU objects.
+struct Gpu {
     device: wgpu::Device,
     queue: wgpu::Queue,
     /// The two pipelines (lit solids, the board's squares) writing colour and grey, and the
@@ -157,11 +167,36 @@ pub struct Renderer {
     luma: Target,
     depth_view: wgpu::TextureView,
     vertices: wgpu::Buffer,
-    vertex_capacity: u64,
-    width: u32,
-    height: u32,
-    adapter: String,
-    errors: Arc<Mutex<Vec<String>>>,
+}
+
+/// Held while a renderer's GPU objects are released.
+static TEARDOWN: Mutex<()> = Mutex::new(());
+
+/// GPU objects released one renderer at a time, process-wide: two renderers torn down at once
+/// in two threads (a batch's workers ending together) crashed Mesa's EGL once in our tests, a
+/// double free.
+struct OneAtATime<T>(Option<T>);
+
+impl<T> std::ops::Deref for OneAtATime<T> {
+    type Target = T;
+    fn deref(&self) -> &T {
+        self.0.as_ref().expect("present until dropped")
+    }
+}
+
+impl<T> std::ops::DerefMut for OneAtATime<T> {
+    fn deref_mut(&mut self) -> &mut T {
+        self.0.as_mut().expect("present until dropped")
+    }
+}
+
+impl<T> Drop for OneAtATime<T> {
+    fn drop(&mut self) {
+        let _one = TEARDOWN
+            .lock()
+            .unwrap_or_else(std::sync::PoisonError::into_inner);
+        drop(self.0.take());
+    }
 }
 
 impl std::fmt::Debug for Renderer {
@@ -347,16 +382,18 @@ impl Renderer {
             mapped_at_creation: false,
         });
         Ok(Self {
-            colour: Target::new(&device, extent, COLOUR_FORMAT),
-            luma: Target::new(&device, extent, LUMA_FORMAT),
-            depth_view: depth.create_view(&Default::default()),
-            device,
-            queue,
-            with_colour,
-            grey_only,
-            bind_group,
-            uniform,
-            vertices,
+            gpu: OneAtATime(Some(Gpu {
+                colour: Target::new(&device, extent, COLOUR_FORMAT),
+                luma: Target::new(&device, extent, LUMA_FORMAT),
+                depth_view: depth.create_view(&Default::default()),
+                device,
+                queue,
+                with_colour,
+                grey_only,
+                bind_group,
+                uniform,
+                vertices,
+            })),
             vertex_capacity,
             width,
             height,
@@ -413,12 +450,13 @@ impl Renderer {
             marker_edges(c, &mut uniform);
             uniform.params[0] = 4.0;
         }
-        self.queue
-            .write_buffer(&self.uniform, 0, bytemuck::bytes_of(&uniform));
+        self.gpu
+            .queue
+            .write_buffer(&self.gpu.uniform, 0, bytemuck::bytes_of(&uniform));
         let needed = frame.vertices.len() as u64;
         if needed > self.vertex_capacity {
             self.vertex_capacity = needed.next_power_of_two();
-            self.vertices = self.device.create_buffer(&wgpu::BufferDescriptor {
+            self.gpu.vertices = self.gpu.device.create_buffer(&wgpu::BufferDescriptor {
                 label: Some("vertices"),
                 size: self.vertex_capacity * size_of::<Vertex>() as u64,
                 usage: wgpu::BufferUsages::VERTEX | wgpu::BufferUsages::COPY_DST,
@@ -426,12 +464,15 @@ impl Renderer {
             });
         }
         if needed > 0 {
-            self.queue
-                .write_buffer(&self.vertices, 0, bytemuck::cast_slice(frame.vertices));
+            self.gpu.queue.write_buffer(
+                &self.gpu.vertices,
+                0,
+                bytemuck::cast_slice(frame.vertices),
+            );
         }
         let board = frame.board.start.min(needed as u32)..frame.board.end.min(needed as u32);
         let colour = readback == Readback::GreyAndColour;
-        let mut encoder = self.device.create_command_encoder(&Default::default());
+        let mut encoder = self.gpu.device.create_command_encoder(&Default::default());
         {
             // A pale sky-grey background (its luma in the grey target).
             let sky = [0.78, 0.8, 0.83];
@@ -448,14 +489,14 @@ impl Renderer {
                 })
             };
             let attachments = [
-                attachment(&self.luma.view, [sky_luma, 0.0, 0.0]),
-                attachment(&self.colour.view, sky),
+                attachment(&self.gpu.luma.view, [sky_luma, 0.0, 0.0]),
+                attachment(&self.gpu.colour.view, sky),
             ];
             let mut pass = encoder.begin_render_pass(&wgpu::RenderPassDescriptor {
                 label: Some("scene"),
                 color_attachments: &attachments[..if colour { 2 } else { 1 }],
                 depth_stencil_attachment: Some(wgpu::RenderPassDepthStencilAttachment {
-                    view: &self.depth_view,
+                    view: &self.gpu.depth_view,
                     depth_ops: Some(wgpu::Operations {
                         load: wgpu::LoadOp::Clear(1.0),
                         store: wgpu::StoreOp::Discard,
@@ -466,12 +507,12 @@ impl Renderer {
                 occlusion_query_set: None,
                 multiview_mask: None,
             });
-            pass.set_bind_group(0, &self.bind_group, &[]);
-            pass.set_vertex_buffer(0, self.vertices.slice(..));
+            pass.set_bind_group(0, &self.gpu.bind_group, &[]);
+            pass.set_vertex_buffer(0, self.gpu.vertices.slice(..));
             let [solid, squares] = if colour {
-                &self.with_colour
+                &self.gpu.with_colour
             } else {
-                &self.grey_only
+                &self.gpu.grey_only
             };
             pass.set_pipeline(solid);
             pass.draw(0..needed as u32, 0..1);
@@ -490,15 +531,15 @@ impl Renderer {
             height: self.height,
             depth_or_array_layers: 1,
         };
-        self.luma.copy(&mut encoder, extent);
+        self.gpu.luma.copy(&mut encoder, extent);
         if colour {
-            self.colour.copy(&mut encoder, extent);
+            self.gpu.colour.copy(&mut encoder, extent);
         }
-        let submission = self.queue.submit([encoder.finish()]);
+        let submission = self.gpu.queue.submit([encoder.finish()]);
         let targets: &[&Target] = if colour {
-            &[&self.luma, &self.colour]
+            &[&self.gpu.luma, &self.gpu.colour]
         } else {
-            &[&self.luma]
+            &[&self.gpu.luma]
         };
         let (tx, rx) = std::sync::mpsc::channel();
         for t in targets {
@@ -510,7 +551,8 @@ impl Renderer {
                 });
         }
         drop(tx);
-        self.device
+        self.gpu
+            .device
             .poll(wgpu::PollType::Wait {
                 submission_index: Some(submission),
                 timeout: None,
@@ -522,16 +564,16 @@ impl Renderer {
                 .map_err(|e| RenderError::Gpu(e.to_string()))?;
         }
         let mut grey = GrayImage::new(self.width, self.height);
-        let unpadded = self.luma.unpad(self.width, 1, &mut grey);
+        let unpadded = self.gpu.luma.unpad(self.width, 1, &mut grey);
         let colour = if colour {
             let mut rgb = RgbImage::new(self.width, self.height);
-            let unpadded = unpadded.and_then(|()| self.colour.unpad(self.width, 3, &mut rgb));
-            self.colour.readback.unmap();
+            let unpadded = unpadded.and_then(|()| self.gpu.colour.unpad(self.width, 3, &mut rgb));
+            self.gpu.colour.readback.unmap();
             unpadded.map(|()| Some(rgb))
         } else {
             unpadded.map(|()| None)
         };
-        self.luma.readback.unmap();
+        self.gpu.luma.readback.unmap();
         if let Ok(mut errors) = self.errors.lock()
             && let Some(e) = errors.pop()
         {
