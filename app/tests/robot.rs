@@ -1260,6 +1260,36 @@ fn calibrate_collect_moves_the_ur_and_the_hand_eye_recovers_the_mount() {
         v["rms_px"].as_f64().unwrap()
     );
     assert!(t < 1e-3 && r < 0.1f64.to_radians(), "{t} m, {r} rad");
+
+    // The frames over ROS 2 (the local renderer's, published and read back), faster.
+    let config = robot_toml(
+        &dir,
+        &emulator,
+        &format!("[scene]\nscenario = \"cell.toml\"\n{}", ros2_camera(66)),
+    );
+    let config = config.display().to_string();
+    let said = hvs_cli(&[
+        "hvs",
+        "calibrate",
+        "collect",
+        "--config",
+        &config,
+        "--poses",
+        "4",
+        "--max-joint-speed",
+        "0.5",
+        "--out",
+        &out_s,
+        "--force",
+    ])
+    .unwrap();
+    println!("{said}");
+    assert!(
+        said.contains("frames from ROS 2 topic hvs_test/image_raw")
+            && said.contains("pose  4: marker at"),
+        "{said}"
+    );
+    assert_still(&emulator, &start);
     emulator.shutdown();
 }
 
