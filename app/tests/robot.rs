@@ -1210,42 +1210,37 @@ fn calibrate_collect_moves_the_ur_and_the_hand_eye_recovers_the_mount() {
     let config = config.display().to_string();
     let out = dir.join("poses");
     let out_s = out.display().to_string();
-    let collect = |extra: &[&str]| {
-        let mut args = vec![
+    let collect = |config: &str, args: &[&str]| {
+        let mut all = vec![
             "hvs",
             "calibrate",
             "collect",
             "--config",
-            &config,
-            "--poses",
-            "12",
+            config,
             "--out",
             &out_s,
         ];
-        args.extend_from_slice(extra);
-        hvs_cli(&args)
+        all.extend_from_slice(args);
+        hvs_cli(&all)
     };
+    let twelve = ["--poses", "12"];
     let start = emulator.arm_reading().q;
 
     // A dry run plans and moves nothing.
-    let said = collect(&["--dry-run"]).unwrap();
+    let said = collect(&config, &["--poses", "12", "--dry-run"]).unwrap();
     println!("{said}");
     assert!(said.contains("pose 12") && said.contains("dry run: nothing moved"));
     assert!(!out.join("hand_eye_poses.json").exists());
     assert_still(&emulator, &start);
 
     let began = Instant::now();
-    let said = collect(&[]).unwrap();
+    let said = collect(&config, &twelve).unwrap();
     println!("{said}collected in {:.1} s", began.elapsed().as_secs_f64());
     assert!(said.contains("pose 12: marker at"), "{said}");
-    // The arm is back where it started, at rest.
-    let end = emulator.arm_reading();
-    let off = (0..6)
-        .map(|j| (end.q[j] - start[j]).abs())
-        .fold(0.0, f64::max);
-    assert!(off < 2e-3, "{:?} from {start:?}", end.q);
+    // The arm is back where it started, stopped.
+    assert_still(&emulator, &start);
     // It refuses to overwrite the poses.
-    let e = collect(&[]).unwrap_err();
+    let e = collect(&config, &twelve).unwrap_err();
     assert!(format!("{e:#}").contains("pass --force"), "{e:#}");
 
     let poses = out.display().to_string();
@@ -1267,21 +1262,10 @@ fn calibrate_collect_moves_the_ur_and_the_hand_eye_recovers_the_mount() {
         &emulator,
         &format!("[scene]\nscenario = \"cell.toml\"\n{}", ros2_camera(66)),
     );
-    let config = config.display().to_string();
-    let said = hvs_cli(&[
-        "hvs",
-        "calibrate",
-        "collect",
-        "--config",
-        &config,
-        "--poses",
-        "4",
-        "--max-joint-speed",
-        "0.5",
-        "--out",
-        &out_s,
-        "--force",
-    ])
+    let said = collect(
+        &config.display().to_string(),
+        &["--poses", "4", "--max-joint-speed", "0.5", "--force"],
+    )
     .unwrap();
     println!("{said}");
     assert!(

@@ -291,7 +291,7 @@ impl Rig {
                     continue;
                 }
             };
-            let q = ArmJoints::from(self.state()?.actual_q);
+            let q = ArmJoints::from(self.state_at_rest()?.actual_q);
             records.push(seen.record(&model.arm_base_from_gripper(&q), &q));
             writeln!(
                 out,
@@ -318,6 +318,22 @@ impl Rig {
         let dry_run = self.arm.config().read_only;
         super::stack::checked_state(&self.arm, dry_run, self.stale_after)
             .map_err(|(_, why)| anyhow::anyhow!("{why}"))
+    }
+
+    /// The state of the arm at rest, before it is commanded: a stale one (this process kept
+    /// from running, say by a long frame) is waited out for up to [`FRAME_TIMEOUT_SECS`]; any
+    /// other fault is one.
+    fn state_at_rest(&self) -> anyhow::Result<hvs_hardware::ur::ArmState> {
+        let deadline = Instant::now() + Duration::from_secs_f64(FRAME_TIMEOUT_SECS);
+        loop {
+            let dry_run = self.arm.config().read_only;
+            match super::stack::checked_state(&self.arm, dry_run, self.stale_after) {
+                Err((StopKind::StaleState, _)) if Instant::now() < deadline => {
+                    std::thread::sleep(Duration::from_millis(2));
+                }
+                r => return r.map_err(|(_, why)| anyhow::anyhow!("{why}")),
+            }
+        }
     }
 
     /// One control slice: mirrors the UR's measured joints in the local world and steps it.
@@ -349,7 +365,7 @@ impl Rig {
     /// it, and lets it rest [`SETTLE_SECS`].
     fn move_to(&mut self, target: &ArmJoints) -> anyhow::Result<()> {
         let start = Instant::now();
-        let far = (target - ArmJoints::from(self.state()?.actual_q)).amax();
+        let far = (target - ArmJoints::from(self.state_at_rest()?.actual_q)).amax();
         let limit = Duration::from_secs_f64(10.0 + 3.0 * far / self.max_speed);
         let mut deadline = Instant::now();
         loop {
