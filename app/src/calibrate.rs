@@ -109,15 +109,8 @@ pub fn collect_sim(
     let mut camera = SimCamera::new(&world)?;
     let model = world.model().clone();
     let k = s.intrinsics();
-    let mut rng = 0x5eed_u64;
-    let mut uniform = || {
-        rng = rng
-            .wrapping_mul(6_364_136_223_846_793_005)
-            .wrapping_add(1_442_695_040_888_963_407);
-        (rng >> 11) as f64 / (1u64 << 53) as f64 * 2.0 - 1.0
-    };
+    let mut uniform = uniform_source(0x5eed);
     let nominal = ArmJoints::from(s.goal.joints);
-    let spread = [0.12, 0.1, 0.1, 0.25, 0.25, 0.4];
     let mut records = Vec::new();
     let mut tries = 0;
     writeln!(out, "hvs calibrate collect: {poses} poses on the simulator")?;
@@ -126,7 +119,7 @@ pub fn collect_sim(
         if tries > 50 * poses {
             bail!("found only {} poses that see the marker", records.len());
         }
-        let q = nominal + ArmJoints::from_fn(|i, _| spread[i] * uniform());
+        let q = nominal + ArmJoints::from_fn(|i, _| POSE_SPREAD_RAD[i] * uniform());
         let mut probe = s.clone();
         probe.robot.joints = q.into();
         if !probe.marker_in_view_at_start(&model) {
@@ -163,6 +156,22 @@ pub fn collect_sim(
     }
     let truth = model.flange_from_gripper().inverse() * model.flange_from_camera();
     write_poses(&file, &k, records, Some(&truth), out)
+}
+
+/// How far from the nominal joints the poses of a collection go, per joint (rad): the
+/// shoulder and elbow little (the camera's position), the wrists more (its orientation, which
+/// is what a hand-eye calibration needs to vary).
+pub(crate) const POSE_SPREAD_RAD: [f64; 6] = [0.12, 0.1, 0.1, 0.25, 0.25, 0.4];
+
+/// Uniform numbers in [-1, 1) from `seed` (a 64-bit LCG): the poses of a collection.
+pub(crate) fn uniform_source(seed: u64) -> impl FnMut() -> f64 {
+    let mut rng = seed;
+    move || {
+        rng = rng
+            .wrapping_mul(6_364_136_223_846_793_005)
+            .wrapping_add(1_442_695_040_888_963_407);
+        (rng >> 11) as f64 / (1u64 << 53) as f64 * 2.0 - 1.0
+    }
 }
 
 /// The 16 corners of the marker in its own frame (m), squares in marker order.

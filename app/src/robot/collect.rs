@@ -14,20 +14,22 @@
 use std::io::Write;
 use std::path::PathBuf;
 use std::sync::Arc;
-use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::atomic::AtomicBool;
 use std::time::{Duration, Instant};
 
 use anyhow::{Context, bail};
 use hvs_control::camera::Intrinsics;
 use hvs_control::distortion::Distortion;
 use hvs_control::kinematics::{ARM_DOF, ArmJoints, MobileManipulator};
-use hvs_control::robot::Arm;
 use hvs_hardware::ur::UrArm;
 use hvs_sim::{SimCamera, SimWorld};
 use nalgebra::{Isometry3, Point3};
 
 use super::sources::{RosCameraLink, V4l2Link, V4l2Source, connect_camera};
-use super::{JointGuard, LoadedConfig, StopKind, check_start, config, connect_arm, joint_guard};
+use super::{
+    JointGuard, LoadedConfig, StopKind, check_start, config, connect_arm, joint_guard, mirror_arm,
+    sleep_until,
+};
 use crate::calibrate::{self, Observation, POSES_FILE};
 
 /// The fastest a joint may move while collecting (rad/s).
@@ -40,14 +42,8 @@ const ARRIVED_RAD: f64 = 1e-3;
 const SETTLE_SECS: f64 = 0.5;
 /// The longest a frame may take to come after the arm came to rest (s).
 const FRAME_TIMEOUT_SECS: f64 = 2.0;
-/// How far from the current joints the planned poses go, per joint (rad): the shoulder and
-/// elbow little (the camera's position), the wrists more (its orientation, which is what a
-/// hand-eye calibration needs to vary).
-const SPREAD_RAD: [f64; ARM_DOF] = [0.12, 0.1, 0.1, 0.25, 0.25, 0.4];
 /// The gain of the moves (1/s) before the speed limit.
 const MOVE_GAIN: f64 = 4.0;
-/// The gain pulling the local arm onto the UR's measured joints (1/s).
-const MIRROR_GAIN: f64 = 20.0;
 
 /// How to collect.
 #[derive(Debug, Clone, PartialEq)]
@@ -338,27 +334,15 @@ impl Rig {
 
     /// One control slice: mirrors the UR's measured joints in the local world and steps it.
     fn mirror(&mut self, state: &hvs_hardware::ur::ArmState) {
-        let local = self.world.true_joint_positions();
-        let rate: [f64; ARM_DOF] = std::array::from_fn(|j| {
-            state.actual_qd[j] + MIRROR_GAIN * (state.actual_q[j] - local[j])
-        });
-        let _ = self.world.command_joint_velocities(&ArmJoints::from(rate));
+        mirror_arm(&mut self.world, state);
         for _ in 0..self.steps_per_slice {
             self.world.step();
         }
     }
 
     fn sleep_slice(&self, deadline: Instant) -> anyhow::Result<()> {
-        loop {
-            if self.interrupt.load(Ordering::SeqCst) {
-                bail!("interrupted (Ctrl-C, SIGTERM or SIGHUP): the arm stopped, nothing written");
-            }
-            let left = deadline.saturating_duration_since(Instant::now());
-            if left.is_zero() {
-                return Ok(());
-            }
-            std::thread::sleep(left.min(Duration::from_millis(5)));
-        }
+        sleep_until(&self.interrupt, deadline)
+            .map_err(|(_, why)| anyhow::anyhow!("{why}: the arm stopped, nothing written"))
     }
 
     /// Moves the arm to `target` in a straight line in joint space at most `max_speed`, stops
@@ -468,13 +452,7 @@ fn plan_poses(
     n: usize,
     seed: u64,
 ) -> anyhow::Result<Vec<ArmJoints>> {
-    let mut rng = seed ^ 0x5eed_0fca_1b00;
-    let mut uniform = move || {
-        rng = rng
-            .wrapping_mul(6_364_136_223_846_793_005)
-            .wrapping_add(1_442_695_040_888_963_407);
-        (rng >> 11) as f64 / (1u64 << 53) as f64 * 2.0 - 1.0
-    };
+    let mut uniform = calibrate::uniform_source(seed ^ 0x5eed_0fca_1b00);
     let corners = calibrate::target_corners();
     let (w, h) = (f64::from(k.width), f64::from(k.height));
     let margin = 0.05 * w.min(h);
@@ -513,7 +491,7 @@ fn plan_poses(
                 chosen.len()
             );
         }
-        let q = q0 + ArmJoints::from_fn(|i, _| SPREAD_RAD[i] * uniform());
+        let q = q0 + ArmJoints::from_fn(|i, _| calibrate::POSE_SPREAD_RAD[i] * uniform());
         if inside(&q) && sees(&q) && chosen.iter().all(|c| (c - q).amax() > 0.04) {
             chosen.push(q);
         }
@@ -574,7 +552,7 @@ mod tests {
         .unwrap();
         assert_eq!(plan.len(), 15);
         for (i, a) in plan.iter().enumerate() {
-            for (j, s) in SPREAD_RAD.iter().enumerate() {
+            for (j, s) in calibrate::POSE_SPREAD_RAD.iter().enumerate() {
                 assert!((a[j] - q0[j]).abs() <= *s + 1e-12);
             }
             for b in &plan[i + 1..] {

@@ -690,15 +690,9 @@ impl RobotSession {
         let stale_after = Duration::from_secs_f64(self.safety.stale_state_s);
         for i in 1..=slices {
             let deadline = self.clock + Duration::from_secs_f64(t + i as f64 * slice);
-            self.sleep_until(deadline)?;
+            sleep_until(&self.interrupt, deadline)?;
             let state = stack::checked_state(&self.arm, self.options.dry_run, stale_after)?;
-            let local = self.world.true_joint_positions();
-            let mirror: [f64; ARM_DOF] = std::array::from_fn(|j| {
-                state.actual_qd[j] + MIRROR_GAIN * (state.actual_q[j] - local[j])
-            });
-            let _ = self
-                .world
-                .command_joint_velocities(&ArmJoints::from(mirror));
+            let local = mirror_arm(&mut self.world, &state);
             self.sample_tracking(&state, &local);
             self.mirror_base()?;
             let physics = Instant::now();
@@ -759,20 +753,6 @@ impl RobotSession {
         tr.speed_error_max = tr.speed_error_max.max(speed);
         tr.mirror_error_rms += mirror * mirror;
         tr.mirror_error_max = tr.mirror_error_max.max(mirror);
-    }
-
-    /// Sleeps until `deadline`, waking every 5 ms to see whether the run was interrupted.
-    fn sleep_until(&self, deadline: Instant) -> Result<(), (StopKind, String)> {
-        loop {
-            if self.interrupt.load(Ordering::SeqCst) {
-                return Err(interrupted());
-            }
-            let left = deadline.saturating_duration_since(Instant::now());
-            if left.is_zero() {
-                return Ok(());
-            }
-            std::thread::sleep(left.min(Duration::from_millis(5)));
-        }
     }
 
     fn finish(mut self) -> RobotRun {
@@ -878,6 +858,30 @@ fn check_start(guard: &JointGuard, q: &[f64; ARM_DOF], addr: &str) -> anyhow::Re
         anyhow::bail!("UR arm at {addr}: {why}");
     }
     Ok(())
+}
+
+/// Sleeps until `deadline`, waking every 5 ms to see whether the process was interrupted.
+fn sleep_until(interrupt: &AtomicBool, deadline: Instant) -> Result<(), (StopKind, String)> {
+    loop {
+        if interrupt.load(Ordering::SeqCst) {
+            return Err(interrupted());
+        }
+        let left = deadline.saturating_duration_since(Instant::now());
+        if left.is_zero() {
+            return Ok(());
+        }
+        std::thread::sleep(left.min(Duration::from_millis(5)));
+    }
+}
+
+/// Steers the local world's arm onto the UR's measured joints (their speeds plus a pull on the
+/// position error); returns the local joints it started from.
+fn mirror_arm(world: &mut SimWorld, state: &hvs_hardware::ur::ArmState) -> ArmJoints {
+    let local = world.true_joint_positions();
+    let rate: [f64; ARM_DOF] =
+        std::array::from_fn(|j| state.actual_qd[j] + MIRROR_GAIN * (state.actual_q[j] - local[j]));
+    let _ = world.command_joint_velocities(&ArmJoints::from(rate));
+    local
 }
 
 fn interrupted() -> (StopKind, String) {
