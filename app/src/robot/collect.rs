@@ -25,7 +25,7 @@ use hvs_hardware::ur::UrArm;
 use hvs_sim::{SimCamera, SimWorld};
 use nalgebra::{Isometry3, Point3};
 
-use super::sources::{RosCameraLink, V4l2Link, V4l2Source, connect_camera};
+use super::sources::{RosCameraLink, V4l2Link, connect_camera};
 use super::{
     JointGuard, LoadedConfig, StopKind, check_start, config, connect_arm, joint_guard, mirror_arm,
     sleep_until,
@@ -135,14 +135,12 @@ pub fn collect(
             format!("ROS 2 topic {topic}"),
         ),
         config::CameraSource::V4l2(v) => {
-            let mut source = V4l2Source {
-                config: v.driver_config(intrinsics.width, intrinsics.height)?,
+            let link = V4l2Link::open(
+                &v.driver_config(intrinsics.width, intrinsics.height)?,
                 intrinsics,
                 distortion,
-                link: None,
-            };
-            source.open(clock)?;
-            let link = source.link.context("the V4L2 camera did not open")?;
+                clock,
+            )?;
             (
                 Eye::V4l2(Box::new(link)),
                 format!("V4L2 {}", v.device.display()),

@@ -28,7 +28,7 @@ use hvs_sim::{
     TaskSettings,
 };
 use serde::Serialize;
-use sources::{FramesSource, RosCameraLink, V4l2Source, connect_base, connect_camera};
+use sources::{FramesSource, RosCameraLink, V4l2Link, connect_base, connect_camera};
 
 mod collect;
 pub mod config;
@@ -228,7 +228,7 @@ pub struct RobotSession {
     camera: SimCamera,
     ros_camera: Option<RosCameraLink>,
     frames: Option<FramesSource>,
-    v4l2: Option<V4l2Source>,
+    v4l2: Option<V4l2Link>,
     task: GraspTask,
     log: EpisodeLog,
     interrupt: Arc<AtomicBool>,
@@ -317,19 +317,17 @@ impl RobotSession {
             config::CameraSource::V4l2(v) => {
                 use hvs_control::robot::Camera;
                 let k = camera.intrinsics();
-                let config = v.driver_config(k.width, k.height)?;
-                // Opened and closed here for a clear error before anything moves; opened again
-                // when the run starts, on its clock.
-                drop(
-                    hvs_hardware::camera::v4l2::V4l2Camera::open(&config, k, Instant::now())
-                        .map_err(|e| anyhow::anyhow!("camera: {e}"))?,
-                );
-                Some(V4l2Source {
-                    config,
-                    intrinsics: k,
-                    distortion: camera.distortion(),
-                    link: None,
-                })
+                // Opened here for a clear error before anything moves; its frames are stamped
+                // on the run's clock once the run starts.
+                Some(
+                    V4l2Link::open(
+                        &v.driver_config(k.width, k.height)?,
+                        k,
+                        camera.distortion(),
+                        Instant::now(),
+                    )
+                    .map_err(|e| anyhow::anyhow!("camera: {e:#}"))?,
+                )
             }
             _ => None,
         };
@@ -463,7 +461,7 @@ impl RobotSession {
             }
         }
         if let Some(v) = &mut self.v4l2
-            && let Err(e) = v.open(self.clock)
+            && let Err(e) = v.restart_clock(self.clock)
         {
             self.halt(
                 StopKind::DeviceError,
@@ -558,7 +556,7 @@ impl RobotSession {
         if let Some(link) = &self.ros_camera {
             link.pass_on(&mut self.camera, limit)?;
         }
-        if let Some(link) = self.v4l2.as_mut().and_then(|v| v.link.as_mut()) {
+        if let Some(link) = &mut self.v4l2 {
             link.poll(limit)?;
         }
         if let Some(end) = self
@@ -588,8 +586,7 @@ impl RobotSession {
             fault: std::cell::RefCell::new(None),
         };
         let frames = self.frames.as_mut().and_then(|f| f.camera.as_mut());
-        let v4l2 = self.v4l2.as_mut().and_then(|v| v.link.as_mut());
-        let step = match (&mut self.ros_camera, frames, v4l2) {
+        let step = match (&mut self.ros_camera, frames, &mut self.v4l2) {
             (Some(link), _, _) => self.task.step(&mut stack, &mut link.camera),
             (None, Some(frames), _) => self.task.step(&mut stack, frames),
             (None, None, Some(v4l2)) => self.task.step(&mut stack, v4l2),

@@ -195,15 +195,6 @@ pub(super) fn connect_base(
     })
 }
 
-/// A V4L2 camera's set-up, opened when the run starts (its frames are stamped on the run's
-/// clock).
-pub(super) struct V4l2Source {
-    pub(super) config: hvs_hardware::camera::v4l2::V4l2Config,
-    pub(super) intrinsics: hvs_control::camera::Intrinsics,
-    pub(super) distortion: Option<hvs_control::distortion::Distortion>,
-    pub(super) link: Option<V4l2Link>,
-}
-
 /// An open V4L2 camera and the newest frame it gave, for the loop to take.
 pub(super) struct V4l2Link {
     camera: hvs_hardware::camera::v4l2::V4l2Camera,
@@ -212,34 +203,52 @@ pub(super) struct V4l2Link {
     clock: Instant,
 }
 
-impl V4l2Source {
-    /// Opens the device on `clock` and waits for its first frame.
-    pub(super) fn open(&mut self, clock: Instant) -> anyhow::Result<()> {
-        let where_ = format!("V4L2 camera {}", self.config.device.display());
-        let camera =
-            hvs_hardware::camera::v4l2::V4l2Camera::open(&self.config, self.intrinsics, clock)
-                .map_err(|e| anyhow::anyhow!("{e}"))?
-                .with_distortion(self.distortion);
-        let mut link = V4l2Link {
+impl V4l2Link {
+    /// Opens and starts the device, its frames stamped on `clock`, and waits for a first frame.
+    pub(super) fn open(
+        config: &hvs_hardware::camera::v4l2::V4l2Config,
+        intrinsics: hvs_control::camera::Intrinsics,
+        distortion: Option<hvs_control::distortion::Distortion>,
+        clock: Instant,
+    ) -> anyhow::Result<Self> {
+        let camera = hvs_hardware::camera::v4l2::V4l2Camera::open(config, intrinsics, clock)
+            .map_err(|e| anyhow::anyhow!("{e}"))?
+            .with_distortion(distortion);
+        let mut link = Self {
             camera,
             pending: None,
             newest_s: None,
             clock,
         };
+        link.wait_for_first_frame()?;
+        Ok(link)
+    }
+
+    /// Stamps the frames on `clock` from now on (a run's clock), forgets the frames read so
+    /// far and waits for a new one.
+    pub(super) fn restart_clock(&mut self, clock: Instant) -> anyhow::Result<()> {
+        self.camera.set_clock(clock);
+        self.clock = clock;
+        self.pending = None;
+        self.newest_s = None;
+        self.wait_for_first_frame()
+    }
+
+    fn wait_for_first_frame(&mut self) -> anyhow::Result<()> {
         let deadline = Instant::now() + Duration::from_secs_f64(FIRST_FRAME_S);
-        while link.newest_s.is_none() {
-            link.read().map_err(|(_, why)| anyhow::anyhow!("{why}"))?;
+        while self.newest_s.is_none() {
+            self.read().map_err(|(_, why)| anyhow::anyhow!("{why}"))?;
             if Instant::now() >= deadline {
-                anyhow::bail!("{where_}: no frame within {FIRST_FRAME_S} s of starting it");
+                anyhow::bail!(
+                    "V4L2 camera {}: no frame within {FIRST_FRAME_S} s of starting it",
+                    self.camera.device().display()
+                );
             }
             std::thread::sleep(Duration::from_millis(2));
         }
-        self.link = Some(link);
         Ok(())
     }
-}
 
-impl V4l2Link {
     /// Takes the newest frame the driver has, if a new one came.
     fn read(&mut self) -> Result<(), (StopKind, String)> {
         match self.camera.read() {

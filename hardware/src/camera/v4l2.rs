@@ -275,6 +275,16 @@ impl V4l2Camera {
         self
     }
 
+    /// The device.
+    pub fn device(&self) -> &std::path::Path {
+        &self.device
+    }
+
+    /// Stamps the frames from now on on the session clock that started at `clock`.
+    pub fn set_clock(&mut self, clock: Instant) {
+        self.monotonic_at_zero = monotonic_now() - clock.elapsed().as_secs_f64();
+    }
+
     /// Frames the driver delivered that were replaced by a newer one before the loop read them.
     pub fn dropped(&self) -> u64 {
         self.dropped
