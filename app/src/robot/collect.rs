@@ -26,10 +26,8 @@ use hvs_sim::{SimCamera, SimWorld};
 use nalgebra::{Isometry3, Point3};
 
 use super::sources::{RosCameraLink, V4l2Link, connect_camera};
-use super::{
-    JointGuard, LoadedConfig, StopKind, check_start, config, connect_arm, joint_guard, mirror_arm,
-    sleep_until,
-};
+use super::stack::{check_start, connect_arm, joint_guard};
+use super::{JointGuard, LoadedConfig, StopKind, config, mirror_arm, sleep_until};
 use crate::calibrate::{self, Observation, POSES_FILE};
 
 /// The fastest a joint may move while collecting (rad/s).

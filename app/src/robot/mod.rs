@@ -22,7 +22,7 @@ use hvs_control::grasp::{GraspTask, Phase};
 use hvs_control::kinematics::{ARM_DOF, ArmJoints};
 use hvs_control::robot::{Arm, MobileBase};
 use hvs_control::servo_loop::StepStatus;
-use hvs_hardware::ur::{UrArm, UrArmConfig};
+use hvs_hardware::ur::UrArm;
 use hvs_sim::{
     EpisodeLog, EpisodeOptions, EpisodeResult, Method, Sample, Scenario, SimCamera, SimWorld,
     TaskSettings,
@@ -40,6 +40,7 @@ pub use collect::{CollectOptions, collect};
 pub use config::{BaseSource, LoadedConfig, RobotConfig, SafetySection};
 pub use report::{ROBOT_FILES, robot_summary, run};
 pub use stack::{DdsBase, JointGuard, SentCommand};
+use stack::{check_start, connect_arm, joint_guard};
 
 /// Why a run ended.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize)]
@@ -786,75 +787,6 @@ impl RobotSession {
             ros2_base: self.dds_base.is_some(),
         }
     }
-}
-
-/// Connects to the UR of `c` (read-only in a dry run: no program is uploaded), every joint
-/// speed limit times `speed_scale`; returns the arm, its first state and its address.
-fn connect_arm(
-    c: &RobotConfig,
-    model: &hvs_control::kinematics::MobileManipulator,
-    dry_run: bool,
-    speed_scale: f64,
-) -> anyhow::Result<(UrArm, hvs_hardware::ur::ArmState, String)> {
-    let mut arm_config = UrArmConfig::new(c.arm.ur.clone()).with_limits_from(model.arm())?;
-    arm_config.rtde_port = c.arm.rtde_port;
-    arm_config.secondary_port = c.arm.secondary_port;
-    arm_config.watchdog_hz = c.arm.watchdog_hz;
-    arm_config.stale_after = Duration::from_secs_f64(c.safety.stale_state_s);
-    arm_config.read_only = dry_run;
-    for limit in &mut arm_config.joint_speed_limits {
-        *limit *= speed_scale;
-    }
-    arm_config.validate()?;
-    let addr = format!("{}:{}", c.arm.ur, c.arm.rtde_port);
-    let arm = UrArm::connect(arm_config).map_err(|e| anyhow::anyhow!("UR arm at {addr}: {e}"))?;
-    let state = arm
-        .state()
-        .map_err(|e| anyhow::anyhow!("UR arm at {addr}: {e}"))?;
-    if let Some(j) = state.actual_q.iter().position(|x| !x.is_finite()) {
-        anyhow::bail!(
-            "UR arm at {addr}: joint {} reported at {}",
-            j + 1,
-            state.actual_q[j]
-        );
-    }
-    Ok((arm, state, addr))
-}
-
-/// The joint-limit guard of `c` (its `[arm] joint_limits`, or the URDF's).
-fn joint_guard(c: &RobotConfig, model: &hvs_control::kinematics::MobileManipulator) -> JointGuard {
-    JointGuard {
-        limits: c.arm.joint_limits.unwrap_or_else(|| {
-            std::array::from_fn(|j| {
-                let l = model.arm().joints()[j].limits;
-                [l.lower, l.upper]
-            })
-        }),
-        margin_rad: c.safety.joint_limit_margin_rad,
-        lookahead_s: c.safety.lookahead_s,
-    }
-}
-
-/// Refuses to start with a joint outside its limits or within the guard's margin of one.
-fn check_start(guard: &JointGuard, q: &[f64; ARM_DOF], addr: &str) -> anyhow::Result<()> {
-    if let Some(why) = guard.check(q, &[0.0; ARM_DOF]).or_else(|| {
-        guard
-            .limits
-            .iter()
-            .zip(q)
-            .position(|([lo, hi], q)| q < lo || q > hi)
-            .map(|j| {
-                format!(
-                    "joint {} at {:.4} rad is outside its limits {:?}",
-                    j + 1,
-                    q[j],
-                    guard.limits[j]
-                )
-            })
-    }) {
-        anyhow::bail!("UR arm at {addr}: {why}");
-    }
-    Ok(())
 }
 
 /// Sleeps until `deadline`, waking every 5 ms to see whether the process was interrupted.

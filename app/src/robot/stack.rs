@@ -8,10 +8,10 @@ use std::time::{Duration, Instant};
 use hvs_control::kinematics::{ARM_DOF, ArmJoints, BasePose};
 use hvs_control::robot::{Arm, BaseOdometry, Gripper, GripperState, JointState, MobileBase, Robot};
 use hvs_hardware::ros2::RosBase;
-use hvs_hardware::ur::{ArmState, UrArm};
+use hvs_hardware::ur::{ArmState, UrArm, UrArmConfig};
 use hvs_sim::SimWorld;
 
-use super::StopKind;
+use super::{RobotConfig, StopKind};
 
 /// Stops the arm before a joint reaches its position limit: a command that would bring a joint
 /// within `margin_rad` of a limit within `lookahead_s`, moving towards it, is refused.
@@ -294,6 +294,82 @@ impl Gripper for Stack<'_> {
 }
 
 impl Robot for Stack<'_> {}
+
+/// Connects to the UR of `c` (read-only in a dry run: no program is uploaded), every joint
+/// speed limit times `speed_scale`; returns the arm, its first state and its address.
+pub(super) fn connect_arm(
+    c: &RobotConfig,
+    model: &hvs_control::kinematics::MobileManipulator,
+    dry_run: bool,
+    speed_scale: f64,
+) -> anyhow::Result<(UrArm, ArmState, String)> {
+    let mut arm_config = UrArmConfig::new(c.arm.ur.clone()).with_limits_from(model.arm())?;
+    arm_config.rtde_port = c.arm.rtde_port;
+    arm_config.secondary_port = c.arm.secondary_port;
+    arm_config.watchdog_hz = c.arm.watchdog_hz;
+    arm_config.stale_after = Duration::from_secs_f64(c.safety.stale_state_s);
+    arm_config.read_only = dry_run;
+    for limit in &mut arm_config.joint_speed_limits {
+        *limit *= speed_scale;
+    }
+    arm_config.validate()?;
+    let addr = format!("{}:{}", c.arm.ur, c.arm.rtde_port);
+    let arm = UrArm::connect(arm_config).map_err(|e| anyhow::anyhow!("UR arm at {addr}: {e}"))?;
+    let state = arm
+        .state()
+        .map_err(|e| anyhow::anyhow!("UR arm at {addr}: {e}"))?;
+    if let Some(j) = state.actual_q.iter().position(|x| !x.is_finite()) {
+        anyhow::bail!(
+            "UR arm at {addr}: joint {} reported at {}",
+            j + 1,
+            state.actual_q[j]
+        );
+    }
+    Ok((arm, state, addr))
+}
+
+/// The joint-limit guard of `c` (its `[arm] joint_limits`, or the URDF's).
+pub(super) fn joint_guard(
+    c: &RobotConfig,
+    model: &hvs_control::kinematics::MobileManipulator,
+) -> JointGuard {
+    JointGuard {
+        limits: c.arm.joint_limits.unwrap_or_else(|| {
+            std::array::from_fn(|j| {
+                let l = model.arm().joints()[j].limits;
+                [l.lower, l.upper]
+            })
+        }),
+        margin_rad: c.safety.joint_limit_margin_rad,
+        lookahead_s: c.safety.lookahead_s,
+    }
+}
+
+/// Refuses to start with a joint outside its limits or within the guard's margin of one.
+pub(super) fn check_start(
+    guard: &JointGuard,
+    q: &[f64; ARM_DOF],
+    addr: &str,
+) -> anyhow::Result<()> {
+    if let Some(why) = guard.check(q, &[0.0; ARM_DOF]).or_else(|| {
+        guard
+            .limits
+            .iter()
+            .zip(q)
+            .position(|([lo, hi], q)| q < lo || q > hi)
+            .map(|j| {
+                format!(
+                    "joint {} at {:.4} rad is outside its limits {:?}",
+                    j + 1,
+                    q[j],
+                    guard.limits[j]
+                )
+            })
+    }) {
+        anyhow::bail!("UR arm at {addr}: {why}");
+    }
+    Ok(())
+}
 
 #[cfg(test)]
 mod tests {
