@@ -761,6 +761,13 @@ fn the_emulator_binary_serves_a_dry_run_of_the_robot_binary() {
 }
 
 /// robot.toml lines for a ROS 2 base on `domain`, on loopback.
+/// For the episodes that run three simulators in this process (the UR emulator's arm, the
+/// base emulator's base and the local world) on this 2-core machine, in a debug build: the
+/// arm's state may be stale after 150 ms rather than the default 50 ms (an RTDE package came
+/// 76 ms late once, the machine otherwise idle). The stale-state stop itself is tested at the
+/// default in `stale_arm_state_zeroes_the_command_within_a_period`.
+const LOADED_SAFETY: &str = "[safety]\nstale_state_s = 0.15\n";
+
 fn ros2_base(domain: u16) -> String {
     format!("[base]\nsource = \"ros2\"\ndomain_id = {domain}\nloopback = true\n")
 }
@@ -786,7 +793,11 @@ fn the_hil_episode_grasps_with_the_base_over_ros2() {
     let dir = temp("hil-ros2");
     let emulator = emulator_with(&paper(), None);
     let (_node, base) = base_emulator(61, &paper());
-    let path = robot_toml(&dir, &emulator, &ros2_base(61));
+    let path = robot_toml(
+        &dir,
+        &emulator,
+        &format!("{}{LOADED_SAFETY}", ros2_base(61)),
+    );
     let (session, _) = connect(&path, false, None);
     let run = session.run(&mut |_| {});
     let r = &run.result;
@@ -966,7 +977,7 @@ fn the_hil_episode_grasps_with_the_base_and_the_camera_over_ros2() {
     let (_node, base) = base_emulator(63, &paper());
     // The local renderer's frames go out as sensor_msgs/Image (mono8, 1280x720) and the loop
     // reads them back over DDS.
-    let extra = format!("{}{}", ros2_base(63), ros2_camera(63));
+    let extra = format!("{}{}{LOADED_SAFETY}", ros2_base(63), ros2_camera(63));
     let path = robot_toml(&dir, &emulator, &extra);
     let (session, _) = connect(&path, false, None);
     let run = session.run(&mut |_| {});
