@@ -149,7 +149,7 @@ fn the_hil_episode_grasps_with_every_arm_command_over_rtde() {
     let _serial = serial();
     let dir = temp("hil");
     let emulator = emulator_with(&paper(), None);
-    let (session, _) = connect(&robot_toml(&dir, &emulator, ""), false, None);
+    let (session, _) = connect(&robot_toml(&dir, &emulator, LOADED_SAFETY), false, None);
     let run = session.run(&mut |_| {});
     let r = &run.result;
     let summary = hvs::robot::robot_summary(&run);
@@ -761,10 +761,10 @@ fn the_emulator_binary_serves_a_dry_run_of_the_robot_binary() {
 }
 
 /// robot.toml lines for a ROS 2 base on `domain`, on loopback.
-/// For the episodes that run three simulators in this process (the UR emulator's arm, the
-/// base emulator's base and the local world) on this 2-core machine, in a debug build: the
-/// arm's state may be stale after 150 ms rather than the default 50 ms (an RTDE package came
-/// 76 ms late once, the machine otherwise idle). The stale-state stop itself is tested at the
+/// For the long real-time runs that simulate in this process (the UR emulator's arm, the local
+/// world, with a ROS 2 base the base emulator's base) on this 2-core machine, in a debug build:
+/// the arm's state may be stale after 150 ms rather than the default 50 ms (RTDE packages came
+/// 59 and 76 ms late, the machine otherwise idle). The stale-state stop itself is tested at the
 /// default in `stale_arm_state_zeroes_the_command_within_a_period`.
 const LOADED_SAFETY: &str = "[safety]\nstale_state_s = 0.15\n";
 
@@ -1217,7 +1217,11 @@ fn calibrate_collect_moves_the_ur_and_the_hand_eye_recovers_the_mount() {
     )
     .unwrap();
     let emulator = emulator_with(&s, None);
-    let config = robot_toml(&dir, &emulator, "[scene]\nscenario = \"cell.toml\"\n");
+    let config = robot_toml(
+        &dir,
+        &emulator,
+        &format!("[scene]\nscenario = \"cell.toml\"\n{LOADED_SAFETY}"),
+    );
     let config = config.display().to_string();
     let out = dir.join("poses");
     let out_s = out.display().to_string();
@@ -1271,7 +1275,10 @@ fn calibrate_collect_moves_the_ur_and_the_hand_eye_recovers_the_mount() {
     let config = robot_toml(
         &dir,
         &emulator,
-        &format!("[scene]\nscenario = \"cell.toml\"\n{}", ros2_camera(66)),
+        &format!(
+            "[scene]\nscenario = \"cell.toml\"\n{}{LOADED_SAFETY}",
+            ros2_camera(66)
+        ),
     );
     let said = collect(
         &config.display().to_string(),
