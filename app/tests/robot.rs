@@ -61,13 +61,19 @@ fn emulator_with(scenario: &Scenario, arm: Option<Box<dyn EmulatedArm>>) -> UrEm
     UrEmulator::start_with_arm(&config, arm).unwrap()
 }
 
-/// robot.toml for `emulator` with `extra` appended, in `dir`.
+/// robot.toml for `emulator` with `extra` appended, in `dir`; [`LOADED_SAFETY`] unless `extra`
+/// has a `[safety]` table of its own.
 fn robot_toml(dir: &Path, emulator: &UrEmulator, extra: &str) -> PathBuf {
     let path = dir.join("robot.toml");
+    let safety = if extra.contains("[safety]") {
+        ""
+    } else {
+        LOADED_SAFETY
+    };
     std::fs::write(
         &path,
         format!(
-            "[arm]\nur = \"127.0.0.1\"\nrtde_port = {}\nsecondary_port = {}\n{extra}",
+            "[arm]\nur = \"127.0.0.1\"\nrtde_port = {}\nsecondary_port = {}\n{extra}{safety}",
             emulator.rtde_addr().port(),
             emulator.secondary_addr().port()
         ),
@@ -75,6 +81,17 @@ fn robot_toml(dir: &Path, emulator: &UrEmulator, extra: &str) -> PathBuf {
     .unwrap();
     path
 }
+
+/// For the real-time runs of these tests, which simulate in this process (the UR emulator's
+/// arm, the local world, with a ROS 2 base the base emulator's base) on a 2-core machine in a
+/// debug build: the arm's state may be stale after 150 ms rather than the default 50 ms (RTDE
+/// packages came 59 and 76 ms late, and a run stopped for stale state before a dead base's fault
+/// in a cold CI run). The stale-state stop itself is tested at the default, 50 ms, in
+/// `stale_arm_state_zeroes_the_command_within_a_period`.
+const LOADED_SAFETY: &str = "[safety]\nstale_state_s = 0.15\n";
+
+/// The default `[safety] stale_state_s`, stated, for the test of the stale-state stop.
+const DEFAULT_SAFETY: &str = "[safety]\nstale_state_s = 0.05\n";
 
 fn connect(path: &Path, dry_run: bool, duration_s: Option<f64>) -> (RobotSession, Arc<AtomicBool>) {
     let loaded = config::load(path, None).unwrap();
@@ -96,6 +113,34 @@ fn mode(emulator: &UrEmulator) -> Option<i32> {
     emulator.input_int_register(MODE_REGISTER)
 }
 
+/// Asserts the arm is servoing (`when`), or else panics with why the run on `running` stopped.
+fn assert_servoing<'s>(
+    emulator: &UrEmulator,
+    running: std::thread::ScopedJoinHandle<'s, RobotRun>,
+    when: &str,
+) -> std::thread::ScopedJoinHandle<'s, RobotRun> {
+    if mode(emulator) == Some(MODE_SPEEDJ) {
+        return running;
+    }
+    let ended = poll(Duration::from_secs(2), || {
+        running.is_finished().then_some(())
+    });
+    let why = match ended {
+        Some(()) => {
+            let run = running.join().unwrap();
+            format!(
+                "the run stopped at {:.3} s: {:?}: {}",
+                run.stop.t_s, run.stop.kind, run.stop.reason
+            )
+        }
+        None => "the run goes on".into(),
+    };
+    panic!(
+        "the arm was not servoing {when} (mode register {:?}); {why}",
+        mode(emulator)
+    );
+}
+
 /// Runs `session` on a thread; after `after` of the run, `inject` the fault; returns the run
 /// and the time from the fault to the emulator's mode register reading stop (`observe`), or
 /// else to the loop sending it (a frozen controller takes no input).
@@ -109,11 +154,7 @@ fn run_with_fault(
     std::thread::scope(|s| {
         let running = s.spawn(move || session.run(&mut |_| {}));
         std::thread::sleep(after);
-        assert_eq!(
-            mode(emulator),
-            Some(MODE_SPEEDJ),
-            "the arm was servoing before the fault"
-        );
+        let running = assert_servoing(emulator, running, "before the fault");
         let injected = Instant::now();
         inject();
         let seen = observe.then(|| {
@@ -149,7 +190,7 @@ fn the_hil_episode_grasps_with_every_arm_command_over_rtde() {
     let _serial = serial();
     let dir = temp("hil");
     let emulator = emulator_with(&paper(), None);
-    let (session, _) = connect(&robot_toml(&dir, &emulator, LOADED_SAFETY), false, None);
+    let (session, _) = connect(&robot_toml(&dir, &emulator, ""), false, None);
     let run = session.run(&mut |_| {});
     let r = &run.result;
     let summary = hvs::robot::robot_summary(&run);
@@ -231,7 +272,8 @@ fn stale_arm_state_zeroes_the_command_within_a_period() {
     let _serial = serial();
     let dir = temp("stale-state");
     let emulator = emulator_with(&paper(), None);
-    let (session, _) = connect(&robot_toml(&dir, &emulator, ""), false, None);
+    assert_eq!(config::SafetySection::default().stale_state_s, 0.05);
+    let (session, _) = connect(&robot_toml(&dir, &emulator, DEFAULT_SAFETY), false, None);
     let (run, took) = run_with_fault(&emulator, session, Duration::from_secs(2), false, || {
         emulator.freeze(true);
     });
@@ -761,13 +803,6 @@ fn the_emulator_binary_serves_a_dry_run_of_the_robot_binary() {
 }
 
 /// robot.toml lines for a ROS 2 base on `domain`, on loopback.
-/// For the long real-time runs that simulate in this process (the UR emulator's arm, the local
-/// world, with a ROS 2 base the base emulator's base) on this 2-core machine, in a debug build:
-/// the arm's state may be stale after 150 ms rather than the default 50 ms (RTDE packages came
-/// 59 and 76 ms late, the machine otherwise idle). The stale-state stop itself is tested at the
-/// default in `stale_arm_state_zeroes_the_command_within_a_period`.
-const LOADED_SAFETY: &str = "[safety]\nstale_state_s = 0.15\n";
-
 fn ros2_base(domain: u16) -> String {
     format!("[base]\nsource = \"ros2\"\ndomain_id = {domain}\nloopback = true\n")
 }
@@ -793,11 +828,7 @@ fn the_hil_episode_grasps_with_the_base_over_ros2() {
     let dir = temp("hil-ros2");
     let emulator = emulator_with(&paper(), None);
     let (_node, base) = base_emulator(61, &paper());
-    let path = robot_toml(
-        &dir,
-        &emulator,
-        &format!("{}{LOADED_SAFETY}", ros2_base(61)),
-    );
+    let path = robot_toml(&dir, &emulator, &ros2_base(61));
     let (session, _) = connect(&path, false, None);
     let run = session.run(&mut |_| {});
     let r = &run.result;
@@ -913,11 +944,7 @@ fn a_dead_ros2_base_stops_the_robot_with_a_zero_twist() {
     let (run, killed) = std::thread::scope(|s| {
         let running = s.spawn(move || session.run(&mut |_| {}));
         std::thread::sleep(Duration::from_secs(3));
-        assert_eq!(
-            mode(&emulator),
-            Some(MODE_SPEEDJ),
-            "servoing before the fault"
-        );
+        let running = assert_servoing(&emulator, running, "before the fault");
         let moving = twists
             .lock()
             .unwrap()
@@ -977,7 +1004,7 @@ fn the_hil_episode_grasps_with_the_base_and_the_camera_over_ros2() {
     let (_node, base) = base_emulator(63, &paper());
     // The local renderer's frames go out as sensor_msgs/Image (mono8, 1280x720) and the loop
     // reads them back over DDS.
-    let extra = format!("{}{}{LOADED_SAFETY}", ros2_base(63), ros2_camera(63));
+    let extra = format!("{}{}", ros2_base(63), ros2_camera(63));
     let path = robot_toml(&dir, &emulator, &extra);
     let (session, _) = connect(&path, false, None);
     let run = session.run(&mut |_| {});
@@ -1067,11 +1094,7 @@ fn a_malformed_image_over_ros2_stops_the_robot() {
     let (run, sent) = std::thread::scope(|s| {
         let running = s.spawn(move || session.run(&mut |_| {}));
         std::thread::sleep(Duration::from_secs(2));
-        assert_eq!(
-            mode(&emulator),
-            Some(MODE_SPEEDJ),
-            "servoing before the fault"
-        );
+        let running = assert_servoing(&emulator, running, "before the fault");
         let bad = Image {
             width: 1280,
             height: 720,
@@ -1217,11 +1240,7 @@ fn calibrate_collect_moves_the_ur_and_the_hand_eye_recovers_the_mount() {
     )
     .unwrap();
     let emulator = emulator_with(&s, None);
-    let config = robot_toml(
-        &dir,
-        &emulator,
-        &format!("[scene]\nscenario = \"cell.toml\"\n{LOADED_SAFETY}"),
-    );
+    let config = robot_toml(&dir, &emulator, "[scene]\nscenario = \"cell.toml\"\n");
     let config = config.display().to_string();
     let out = dir.join("poses");
     let out_s = out.display().to_string();
@@ -1275,10 +1294,7 @@ fn calibrate_collect_moves_the_ur_and_the_hand_eye_recovers_the_mount() {
     let config = robot_toml(
         &dir,
         &emulator,
-        &format!(
-            "[scene]\nscenario = \"cell.toml\"\n{}{LOADED_SAFETY}",
-            ros2_camera(66)
-        ),
+        &format!("[scene]\nscenario = \"cell.toml\"\n{}", ros2_camera(66)),
     );
     let said = collect(
         &config.display().to_string(),
