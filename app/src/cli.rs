@@ -100,6 +100,10 @@ pub struct BatchArgs {
     /// Keep the rendered frames of failed episodes (DIR/frames/METHOD-K/).
     #[arg(long)]
     pub frames_on_failure: bool,
+    /// Record each failed episode for the Rerun viewer (DIR/recordings/METHOD-K.rrd; needs the
+    /// cargo feature `rerun`).
+    #[arg(long)]
+    pub rrd_on_failure: bool,
     /// Start over: remove this batch's records and reports in DIR instead of resuming.
     #[arg(long)]
     pub force: bool,

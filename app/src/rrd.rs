@@ -1,4 +1,5 @@
-//! `hvs run --rrd FILE.rrd`: a Rerun recording of one episode, on the simulation clock.
+//! `hvs run --rrd FILE.rrd` and `hvs batch --rrd-on-failure`: a Rerun recording of one episode,
+//! on the simulation clock.
 //!
 //! One timeline, [`TIMELINE`] (`sim_time`, a duration in seconds: the simulator's clock). The
 //! entities, frames named as in `docs/conventions.md` (every transform is `parent_from_child`):

@@ -174,10 +174,7 @@ pub fn run(args: &RunArgs, out: &mut dyn Write) -> anyhow::Result<Outcome> {
         .unwrap_or_else(|| PathBuf::from("out").join(method.name()));
     if let Some(rrd) = &args.rrd {
         if !cfg!(feature = "rerun") {
-            anyhow::bail!(
-                "--rrd: this hvs was built without Rerun recordings; build it with \
-                 `cargo build --release -p hvs --features rerun`"
-            );
+            anyhow::bail!("--rrd: {}", crate::batch::RRD_FEATURE);
         }
         check_new_file(rrd, args.force)?;
     }

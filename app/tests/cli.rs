@@ -590,3 +590,27 @@ fn camera_record_refuses_what_is_not_a_camera() {
     assert!(!frames.exists(), "nothing written");
     std::fs::remove_dir_all(&dir).unwrap();
 }
+
+/// Without the feature `rerun`, `--rrd` and `--rrd-on-failure` are refused before anything
+/// runs or is written, saying how to build them in.
+#[cfg(not(feature = "rerun"))]
+#[test]
+fn recordings_without_the_rerun_feature_are_a_clear_error() {
+    let dir = std::env::temp_dir().join(format!("hvs-cli-{}-no-rrd", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    let out = dir.join("out");
+    let (o, r) = (
+        out.display().to_string(),
+        dir.join("x.rrd").display().to_string(),
+    );
+    for args in [
+        vec!["run", "--out", &o, "--rrd", &r],
+        vec!["batch", "--runs", "1", "--out", &o, "--rrd-on-failure"],
+    ] {
+        let run = hvs(&args);
+        assert_eq!(run.status.code(), Some(2), "{args:?}: {}", stderr(&run));
+        assert_clean_error(&run, "built without Rerun recordings");
+        assert_clean_error(&run, "--features rerun");
+        assert!(!dir.exists(), "{args:?} wrote {}", dir.display());
+    }
+}

@@ -8,8 +8,8 @@ use std::process::{Command, Output};
 
 use re_sdk::external::re_log_encoding::DecoderApp;
 use re_sdk::log::{Chunk, LogMsg};
-use re_sdk_types::archetypes::EncodedImage;
-use re_sdk_types::components::Blob;
+use re_sdk_types::archetypes::{EncodedImage, Scalars};
+use re_sdk_types::components::{Blob, Scalar};
 
 fn hvs(args: &[&str]) -> Output {
     Command::new(env!("CARGO_BIN_EXE_hvs"))
@@ -52,6 +52,8 @@ struct Recording {
     entities: BTreeMap<String, Entity>,
     timelines: std::collections::BTreeSet<String>,
     images: Vec<Vec<u8>>,
+    /// Each scalar entity's `(sim_time, value)` rows, sorted by time.
+    scalars: BTreeMap<String, Vec<(f64, f64)>>,
 }
 
 fn read(path: &Path) -> Recording {
@@ -60,8 +62,10 @@ fn read(path: &Path) -> Recording {
         entities: BTreeMap::new(),
         timelines: Default::default(),
         images: Vec::new(),
+        scalars: BTreeMap::new(),
     };
     let blob = EncodedImage::descriptor_blob().component;
+    let scalar = Scalars::descriptor_scalars().component;
     for msg in DecoderApp::decode_lazy(std::io::BufReader::new(file)) {
         let LogMsg::ArrowMsg(_, arrow) = msg.unwrap() else {
             continue;
@@ -84,6 +88,24 @@ fn read(path: &Path) -> Recording {
                     .extend(column.times_raw().iter().map(|&ns| ns as f64 * 1e-9));
             }
         }
+        if let Some((_, column)) = chunk
+            .timelines()
+            .iter()
+            .find(|(name, _)| name.as_str() == "sim_time")
+            && chunk.component_descriptors().any(|d| d.component == scalar)
+        {
+            let rows = rec
+                .scalars
+                .entry(chunk.entity_path().to_string())
+                .or_default();
+            for (&ns, values) in column
+                .times_raw()
+                .iter()
+                .zip(chunk.iter_component::<Scalar>(scalar))
+            {
+                rows.extend(values.iter().map(|v| (ns as f64 * 1e-9, v.0.0)));
+            }
+        }
         if chunk.entity_path().to_string() == "/world/camera/image" {
             for blobs in chunk.iter_component::<Blob>(blob) {
                 rec.images.extend(blobs.iter().map(|b| b.to_vec()));
@@ -92,6 +114,9 @@ fn read(path: &Path) -> Recording {
     }
     for e in rec.entities.values_mut() {
         e.times.sort_by(f64::total_cmp);
+    }
+    for rows in rec.scalars.values_mut() {
+        rows.sort_by(|a, b| a.0.total_cmp(&b.0));
     }
     rec
 }
@@ -312,5 +337,81 @@ fn the_default_episode_records_in_under_40_mb() {
     let rec = read(&rrd);
     let periods = csv_times(&dir.join("out")).len();
     assert_eq!(rec.images.len(), periods);
+    std::fs::remove_dir_all(&dir).unwrap();
+}
+
+/// `hvs batch --rrd-on-failure`: every failed episode (all of this batch's: 1.5 s episodes time
+/// out) is recorded again in DIR/recordings/METHOD-K.rrd, the same episode as its record says
+/// (its last true distance to the grasp pose), and the batch's line names the file.
+#[test]
+fn a_batch_records_its_failed_episodes() {
+    let dir = temp_dir("batch");
+    let scenario = dir.join("small.toml");
+    std::fs::write(
+        &scenario,
+        "name = \"small\"\n[camera]\nintrinsics = [350.0, 350.0, 320.0, 180.0]\n\
+         size = [640, 360]\n[servo]\ntimeout = 1.5\n[randomize]\n\
+         start.distance = { uniform = [2.0, 2.8] }\nstart.bearing = { uniform = [-0.5, 0.5] }\n",
+    )
+    .unwrap();
+    let out = dir.join("out");
+    let o = hvs(&[
+        "batch",
+        &s(&scenario),
+        "--runs",
+        "2",
+        "--methods",
+        "hvs,pbvs",
+        "--out",
+        &s(&out),
+        "--rrd-on-failure",
+    ]);
+    assert_eq!(o.status.code(), Some(0), "{}", stderr(&o));
+    let stdout = String::from_utf8_lossy(&o.stdout);
+    let records: Vec<serde_json::Value> = std::fs::read_to_string(out.join("episodes.jsonl"))
+        .unwrap()
+        .lines()
+        .map(|l| serde_json::from_str(l).unwrap())
+        .collect();
+    assert_eq!(records.len(), 4);
+    for r in &records {
+        assert_eq!(r["outcome"], "timeout", "{r}");
+        let name = format!(
+            "{}-{:06}.rrd",
+            r["method"].as_str().unwrap(),
+            r["index"].as_u64().unwrap()
+        );
+        let path = out.join("recordings").join(&name);
+        assert!(
+            stdout.contains(&format!(
+                "recording of a failed episode: {}",
+                path.display()
+            )),
+            "{stdout}"
+        );
+        let rec = read(&path);
+        for entity in ENTITIES {
+            assert!(
+                rec.entities.contains_key(entity),
+                "{name}: {entity} missing"
+            );
+        }
+        let distance = &rec.scalars["/error/true_distance"];
+        assert_eq!(distance.len(), 15, "{name}: 1.5 s at 0.1 s");
+        let (t, last) = distance[distance.len() - 1];
+        assert!((t - 1.4).abs() < 1e-9, "{name}: {t}");
+        let recorded = r["final_true_distance_m"].as_f64().unwrap();
+        assert!(
+            (last - recorded).abs() < 1e-9,
+            "{name}: the recording ends {last} m from the grasp pose, the record {recorded} m"
+        );
+    }
+    // The two episodes started apart, so the recordings are of different episodes.
+    let first = read(&out.join("recordings").join("hvs-000000.rrd"));
+    let second = read(&out.join("recordings").join("hvs-000001.rrd"));
+    assert_ne!(
+        first.scalars["/error/true_distance"][0],
+        second.scalars["/error/true_distance"][0]
+    );
     std::fs::remove_dir_all(&dir).unwrap();
 }

@@ -297,29 +297,114 @@ fn error_record(
 }
 
 /// Re-runs a failed episode (deterministic: the same frames, bit for bit) saving its frames.
-fn save_failure_frames(
+/// Runs a failed episode again (it is deterministic) to keep its evidence: its frames into
+/// `frames` (a directory), its Rerun recording into `rrd` (a file; only with the feature
+/// `rerun`). Returns the recording's size (bytes).
+fn replay_failure(
     scenario: &Scenario,
     method: Method,
-    dir: &Path,
+    frames: Option<&Path>,
+    rrd: Option<&Path>,
     renderer: &mut Option<Renderer>,
-) -> anyhow::Result<()> {
-    let mut writer = FrameWriter::create(dir, true)?;
+) -> anyhow::Result<Option<u64>> {
+    let mut writer = match frames {
+        Some(dir) => Some(FrameWriter::create(dir, true)?),
+        None => None,
+    };
+    #[cfg(feature = "rerun")]
+    let mut recorder = match rrd {
+        Some(path) => {
+            if let Some(parent) = path.parent() {
+                std::fs::create_dir_all(parent)
+                    .with_context(|| format!("cannot create {}", parent.display()))?;
+            }
+            let title = format!("{method} on {} (a failed batch episode)", scenario.name);
+            Some(crate::rrd::RrdRecorder::create(path, true, &title)?)
+        }
+        None => None,
+    };
+    #[cfg(not(feature = "rerun"))]
+    if rrd.is_some() {
+        bail!("{RRD_FEATURE}");
+    }
     let mut episode =
         Episode::with_renderer(scenario, EpisodeOptions::new(method), renderer.take())?;
     episode.camera_mut().keep_colour(true);
+    #[cfg(feature = "rerun")]
+    if let Some(r) = recorder.as_mut() {
+        crate::run::EpisodeObserver::start(r, &episode)?;
+    }
     let mut period = 0;
     while !episode.is_finished() {
+        #[cfg(feature = "rerun")]
+        if let Some(r) = recorder.as_mut() {
+            r.record_world(episode.world())?;
+        }
         let rendered = episode.step()?;
+        #[cfg(feature = "rerun")]
+        if let Some(r) = recorder.as_mut() {
+            r.record_period(&episode)?;
+        }
         if rendered
+            && let Some(w) = writer.as_mut()
             && let (Some(rgb), Some(s)) = (episode.camera().last_rgb(), episode.samples().last())
         {
-            writer.write(period, s.t, rgb)?;
+            w.write(period, s.t, rgb)?;
         }
         period += 1;
     }
-    *renderer = Some(episode.finish_with_renderer().1);
-    Ok(())
+    #[cfg(feature = "rerun")]
+    if let Some(r) = recorder.as_mut() {
+        r.record_world(episode.world())?;
+    }
+    let (result, r) = episode.finish_with_renderer();
+    *renderer = Some(r);
+    #[cfg(feature = "rerun")]
+    if let Some(recorder) = recorder {
+        return Ok(Some(recorder.finish(&result)?.bytes));
+    }
+    let _ = result;
+    Ok(None)
 }
+
+/// The lines `hvs batch` prints for the evidence [`replay_failure`] kept (or could not keep).
+fn failure_notes(
+    frames: Option<&Path>,
+    rrd: Option<&Path>,
+    kept: anyhow::Result<Option<u64>>,
+) -> Vec<String> {
+    match kept {
+        Ok(bytes) => {
+            let mut notes = Vec::new();
+            if let Some(d) = frames {
+                notes.push(format!("frames of a failed episode: {}", d.display()));
+            }
+            if let Some(p) = rrd {
+                let mb = bytes.unwrap_or(0) as f64 / 1e6;
+                notes.push(format!(
+                    "recording of a failed episode: {} ({mb:.1} MB)",
+                    p.display()
+                ));
+            }
+            notes
+        }
+        Err(e) => {
+            let what: Vec<String> = frames
+                .into_iter()
+                .chain(rrd)
+                .map(|p| p.display().to_string())
+                .collect();
+            vec![format!(
+                "evidence of a failed episode not saved ({}): {e:#}",
+                what.join(", ")
+            )]
+        }
+    }
+}
+
+/// What `--rrd` and `--rrd-on-failure` answer in a build without recordings.
+pub const RRD_FEATURE: &str = "this hvs was built without Rerun recordings; build it with \
+`cargo build --release -p hvs --features rerun`";
 
 /// Runs `hvs batch`.
 pub fn run(args: &BatchArgs, out: &mut dyn Write) -> anyhow::Result<Outcome> {
@@ -330,6 +415,9 @@ pub fn run(args: &BatchArgs, out: &mut dyn Write) -> anyhow::Result<Outcome> {
         && !(0.0..=1.0).contains(&r)
     {
         bail!("--min-success {r}: must be 0 to 1");
+    }
+    if args.rrd_on_failure && !cfg!(feature = "rerun") {
+        bail!("--rrd-on-failure: {RRD_FEATURE}");
     }
     let (scenario, text, scenario_file) = load_batch_scenario(args.scenario.as_deref())?;
     let shard = match &args.shard {
@@ -431,32 +519,37 @@ pub fn run(args: &BatchArgs, out: &mut dyn Write) -> anyhow::Result<Outcome> {
             .progress_chars("=> "),
     );
     bar.set_prefix("batch");
-    let frames_dir = dir.join("frames");
+    let (frames_dir, rrd_dir) = (dir.join("frames"), dir.join("recordings"));
     let (tx, rx) = mpsc::channel::<EpisodeRecord>();
-    let failed_frames: Mutex<Vec<String>> = Mutex::new(Vec::new());
+    let evidence: Mutex<Vec<String>> = Mutex::new(Vec::new());
     std::thread::scope(|scope| -> anyhow::Result<()> {
         for _ in 0..jobs.min(total.max(1)) {
             let tx = tx.clone();
-            let (queue, scenario, model, failed_frames) =
-                (&queue, &scenario, &model, &failed_frames);
-            let frames_dir = &frames_dir;
-            let save_frames = args.frames_on_failure;
+            let (queue, scenario, model, evidence) = (&queue, &scenario, &model, &evidence);
+            let (frames_dir, rrd_dir) = (&frames_dir, &rrd_dir);
+            let (save_frames, save_rrd) = (args.frames_on_failure, args.rrd_on_failure);
             let seed = args.seed;
             scope.spawn(move || {
                 let mut renderer: Option<Renderer> = None;
                 while let Some(task) = queue.lock().ok().and_then(|mut q| q.pop_front()) {
                     let (record, drawn) = run_task(scenario, model, seed, task, &mut renderer);
-                    if save_frames
+                    if (save_frames || save_rrd)
                         && !record.succeeded()
                         && let Some(s) = drawn
                     {
-                        let d = frames_dir.join(format!("{}-{:06}", task.method, task.index));
-                        let note = match save_failure_frames(&s, task.method, &d, &mut renderer) {
-                            Ok(()) => d.display().to_string(),
-                            Err(e) => format!("{}: frames not saved: {e:#}", d.display()),
-                        };
-                        if let Ok(mut f) = failed_frames.lock() {
-                            f.push(note);
+                        let name = format!("{}-{:06}", task.method, task.index);
+                        let frames = save_frames.then(|| frames_dir.join(&name));
+                        let rrd = save_rrd.then(|| rrd_dir.join(format!("{name}.rrd")));
+                        let kept = replay_failure(
+                            &s,
+                            task.method,
+                            frames.as_deref(),
+                            rrd.as_deref(),
+                            &mut renderer,
+                        );
+                        let notes = failure_notes(frames.as_deref(), rrd.as_deref(), kept);
+                        if let Ok(mut e) = evidence.lock() {
+                            e.extend(notes);
                         }
                     }
                     if tx.send(record).is_err() {
@@ -504,9 +597,9 @@ pub fn run(args: &BatchArgs, out: &mut dyn Write) -> anyhow::Result<Outcome> {
     if mine.len() == expected {
         record::write_sorted(&records_path, &mine)?;
     }
-    if let Ok(f) = failed_frames.lock() {
-        for note in f.iter() {
-            writeln!(out, "frames of a failed episode: {note}")?;
+    if let Ok(e) = evidence.lock() {
+        for note in e.iter() {
+            writeln!(out, "{note}")?;
         }
     }
     let rep = report::report(&manifest, &mine);
