@@ -234,6 +234,11 @@ pub struct RobotArgs {
     /// Also save the camera frames as DIR/frame_NNNNNN.png.
     #[arg(long, value_name = "DIR")]
     pub frames: Option<PathBuf>,
+    /// Also record the run for the Rerun viewer (the local world the UR's joints and the base
+    /// are mirrored in, the loop's series, the simulator's camera frames; needs the cargo
+    /// feature `rerun`).
+    #[arg(long, value_name = "FILE.rrd")]
+    pub rrd: Option<PathBuf>,
     /// Every speed limit (arm joints, base) times this, 0 to 1 [default: the config's, 0.25].
     #[arg(long, value_name = "S")]
     pub max_speed_scale: Option<f64>,

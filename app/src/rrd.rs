@@ -1,5 +1,5 @@
-//! `hvs run --rrd FILE.rrd` and `hvs batch --rrd-on-failure`: a Rerun recording of one episode,
-//! on the simulation clock.
+//! `hvs run --rrd FILE.rrd`, `hvs batch --rrd-on-failure` and `hvs robot --rrd`: a Rerun recording
+//! of one episode on the simulation clock (of a robot run on the run's clock).
 //!
 //! One timeline, [`TIMELINE`] (`sim_time`, a duration in seconds: the simulator's clock). The
 //! entities, frames named as in `docs/conventions.md` (every transform is `parent_from_child`):
@@ -103,6 +103,8 @@ pub struct RrdRecorder {
     bodies: Vec<Body>,
     paths: [Vec<[f32; 3]>; 4],
     phase: Option<&'static str>,
+    /// Whether [`RrdRecorder::start`] ran.
+    started: bool,
     /// The exposure time of the last frame recorded.
     last_frame: Option<f64>,
     frames: usize,
@@ -186,6 +188,7 @@ impl RrdRecorder {
             bodies: Vec::new(),
             paths: Default::default(),
             phase: None,
+            started: false,
             last_frame: None,
             frames: 0,
             periods: 0,
@@ -316,6 +319,19 @@ impl RrdRecorder {
         Ok(())
     }
 
+    /// Logs what does not change (the shapes, the fixed bodies, the pinhole, the series' names)
+    /// from the world at its start: first, before any other record.
+    pub fn start(&mut self, world: &SimWorld) -> anyhow::Result<()> {
+        self.started = true;
+        self.log_static(world)
+            .map_err(|e| rerun_error(&self.path, e))
+    }
+
+    /// Whether [`RrdRecorder::start`] ran.
+    pub fn started(&self) -> bool {
+        self.started
+    }
+
     /// Records the episode's newest control period (its sample, at the period's start) and the
     /// camera's newest frame (at its exposure time) if not recorded yet.
     pub fn record_period(&mut self, episode: &Episode) -> anyhow::Result<()> {
@@ -327,6 +343,14 @@ impl RrdRecorder {
             self.periods = samples.len();
         }
         self.record_frame(episode.camera())
+    }
+
+    /// Records one control period's sample, at the period's start (`hvs robot`'s periods).
+    pub fn record_sample(&mut self, sample: &Sample) -> anyhow::Result<()> {
+        self.log_sample(sample)
+            .map_err(|e| rerun_error(&self.path, e))?;
+        self.periods += 1;
+        Ok(())
     }
 
     fn log_sample(&mut self, s: &Sample) -> Result<(), re_sdk::RecordingStreamError> {
@@ -397,6 +421,11 @@ impl RrdRecorder {
         let (Some(rgb), Some(stamp)) = (camera.last_rgb(), camera.last_rgb_stamp()) else {
             return Ok(());
         };
+        self.record_rgb(rgb, stamp)
+    }
+
+    /// Records a colour frame exposed at `stamp` (s) unless one with that stamp was.
+    pub fn record_rgb(&mut self, rgb: &image::RgbImage, stamp: f64) -> anyhow::Result<()> {
         if self.last_frame == Some(stamp) {
             return Ok(());
         }
@@ -420,19 +449,23 @@ impl RrdRecorder {
     /// Records the outcome (after the final state, [`RrdRecorder::record_world`]) and closes the
     /// file.
     pub fn finish(self, result: &EpisodeResult) -> anyhow::Result<RrdSummary> {
-        let (text, level) = match (crate::run::succeeded(result), &result.failure) {
-            (true, _) => (
-                "success: grasp pose reached, bottle held".to_owned(),
-                TextLogLevel::INFO,
-            ),
-            (false, Some(why)) => (format!("failed: {why}"), TextLogLevel::WARN),
-            (false, None) => (
-                format!("failed: {}", result.outcome().name()),
-                TextLogLevel::WARN,
-            ),
+        let (text, ok) = match (crate::run::succeeded(result), &result.failure) {
+            (true, _) => ("success: grasp pose reached, bottle held".to_owned(), true),
+            (false, Some(why)) => (format!("failed: {why}"), false),
+            (false, None) => (format!("failed: {}", result.outcome().name()), false),
+        };
+        self.finish_with(&text, ok)
+    }
+
+    /// Records `outcome` in `phase` (a warning unless `ok`) and closes the file.
+    pub fn finish_with(self, outcome: &str, ok: bool) -> anyhow::Result<RrdSummary> {
+        let level = if ok {
+            TextLogLevel::INFO
+        } else {
+            TextLogLevel::WARN
         };
         self.rec
-            .log("phase", &TextLog::new(text).with_level(level))
+            .log("phase", &TextLog::new(outcome).with_level(level))
             .map_err(|e| rerun_error(&self.path, e))?;
         self.rec
             .flush_blocking()
@@ -464,8 +497,7 @@ impl EpisodeObserver for RrdRecorder {
     }
 
     fn start(&mut self, episode: &Episode) -> anyhow::Result<()> {
-        self.log_static(episode.world())
-            .map_err(|e| rerun_error(&self.path, e))
+        RrdRecorder::start(self, episode.world())
     }
 
     fn world(&mut self, episode: &Episode) -> anyhow::Result<()> {

@@ -22,6 +22,14 @@ fn hvs(args: &[&str]) -> Output {
         .unwrap()
 }
 
+/// One test at a time: `a_robot_run_is_recorded` runs a real-time loop (in a debug build) that
+/// falls behind with an episode beside it on 2 cores.
+fn serial() -> std::sync::MutexGuard<'static, ()> {
+    static LOCK: std::sync::Mutex<()> = std::sync::Mutex::new(());
+    LOCK.lock()
+        .unwrap_or_else(std::sync::PoisonError::into_inner)
+}
+
 fn stderr(o: &Output) -> String {
     String::from_utf8_lossy(&o.stderr).into_owned()
 }
@@ -177,6 +185,7 @@ const ENTITIES: [&str; 38] = [
 /// are JPEGs of the scenario's size; the file is not replaced without --force.
 #[test]
 fn a_recording_holds_the_episode_on_the_simulation_clock() {
+    let _serial = serial();
     let dir = temp_dir("short");
     let scenario = dir.join("small.toml");
     std::fs::write(
@@ -328,6 +337,7 @@ fn a_recording_holds_the_episode_on_the_simulation_clock() {
 /// 40 MB.
 #[test]
 fn the_default_episode_records_in_under_40_mb() {
+    let _serial = serial();
     let dir = temp_dir("default");
     let rrd = dir.join("default.rrd");
     let o = hvs(&["run", "--out", &s(&dir.join("out")), "--rrd", &s(&rrd)]);
@@ -345,6 +355,7 @@ fn the_default_episode_records_in_under_40_mb() {
 /// (its last true distance to the grasp pose), and the batch's line names the file.
 #[test]
 fn a_batch_records_its_failed_episodes() {
+    let _serial = serial();
     let dir = temp_dir("batch");
     let scenario = dir.join("small.toml");
     std::fs::write(
@@ -412,6 +423,95 @@ fn a_batch_records_its_failed_episodes() {
     assert_ne!(
         first.scalars["/error/true_distance"][0],
         second.scalars["/error/true_distance"][0]
+    );
+    std::fs::remove_dir_all(&dir).unwrap();
+}
+
+/// `hvs robot --rrd`: a dry run against `hvs emulate ur --sim` (both binaries) records the
+/// local world the UR's joints are mirrored in, a sample per period, the simulator's frames and
+/// the stop; an existing file is refused before anything connects.
+#[test]
+fn a_robot_run_is_recorded() {
+    let _serial = serial();
+    use std::io::BufRead;
+    let dir = temp_dir("robot");
+    let mut emulator = Command::new(env!("CARGO_BIN_EXE_hvs"))
+        .args(["emulate", "ur", "--sim", "--rtde-port", "0"])
+        .args(["--secondary-port", "0", "--seconds", "30"])
+        .stdout(std::process::Stdio::piped())
+        .spawn()
+        .unwrap();
+    let mut banner = String::new();
+    std::io::BufReader::new(emulator.stdout.take().unwrap())
+        .read_line(&mut banner)
+        .unwrap();
+    let port_after = |key: &str| -> u16 {
+        let rest = &banner[banner.find(key).unwrap() + key.len()..];
+        let addr = rest.split([',', ' ', '\n']).next().unwrap();
+        addr.rsplit(':').next().unwrap().parse().unwrap()
+    };
+    let config = dir.join("robot.toml");
+    std::fs::write(
+        &config,
+        format!(
+            // A debug build on a loaded 2-core machine: the state may be 150 ms old (as in
+            // tests/robot.rs).
+            "[arm]\nur = \"127.0.0.1\"\nrtde_port = {}\nsecondary_port = {}\n\
+             [safety]\nstale_state_s = 0.15\n",
+            port_after("RTDE on "),
+            port_after("secondary interface on ")
+        ),
+    )
+    .unwrap();
+    let rrd = dir.join("robot.rrd");
+    let robot = |out: &str| {
+        hvs(&[
+            "robot",
+            "--config",
+            &s(&config),
+            "--dry-run",
+            "--duration",
+            "1",
+            "--out",
+            &s(&dir.join(out)),
+            "--rrd",
+            &s(&rrd),
+        ])
+    };
+    let o = robot("out");
+    let refused = robot("again");
+    let _ = emulator.kill();
+    let _ = emulator.wait();
+    let stdout = String::from_utf8_lossy(&o.stdout);
+    assert_eq!(o.status.code(), Some(0), "{stdout}{}", stderr(&o));
+    assert!(
+        stdout.contains(&format!("recorded {}", rrd.display())) && stdout.contains("10 periods"),
+        "{stdout}"
+    );
+    let rec = read(&rrd);
+    for name in ENTITIES {
+        assert!(rec.entities.contains_key(name), "{name} missing");
+    }
+    let periods = csv_times(&dir.join("out"));
+    assert_eq!(periods.len(), 10, "1 s at 0.1 s");
+    for name in [
+        "/command/v",
+        "/error/true_distance",
+        "/world/base/wrist_3_link",
+    ] {
+        let times = &rec.entities[name].times;
+        assert_eq!(times.len(), periods.len(), "{name}");
+        for (a, b) in times.iter().zip(&periods) {
+            assert!((a - b).abs() < 1e-6, "{name}: {a} vs {b}");
+        }
+    }
+    assert_eq!(rec.images.len(), periods.len(), "a frame per period");
+    assert_eq!(refused.status.code(), Some(2));
+    let err = stderr(&refused);
+    assert!(err.contains("exists; pass --force"), "{err}");
+    assert!(
+        !dir.join("again").exists(),
+        "a refused run wrote its outputs"
     );
     std::fs::remove_dir_all(&dir).unwrap();
 }

@@ -188,12 +188,11 @@ pub struct SessionOptions {
     pub speed_scale: f64,
     /// End after this long (s).
     pub duration_s: Option<f64>,
-    /// Keep colour frames (for `--frames`).
+    /// Keep colour frames (for `--frames` and `--rrd`).
     pub keep_colour: bool,
 }
 
 /// What the observer of a period sees.
-#[derive(Debug)]
 pub struct PeriodView<'a> {
     /// The period's index.
     pub index: usize,
@@ -203,6 +202,20 @@ pub struct PeriodView<'a> {
     pub exposed: bool,
     /// The last colour frame (with `keep_colour`).
     pub rgb: Option<&'a image::RgbImage>,
+    /// The local world (the UR's joints and the base mirrored in it) at the period's start.
+    pub world: &'a SimWorld,
+}
+
+impl std::fmt::Debug for PeriodView<'_> {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("PeriodView")
+            .field("index", &self.index)
+            .field("sample", &self.sample)
+            .field("exposed", &self.exposed)
+            .field("rgb", &self.rgb.map(|i| i.dimensions()))
+            .field("world_time_secs", &self.world.time_secs())
+            .finish()
+    }
 }
 
 type PanicHook = Box<dyn Fn(&std::panic::PanicHookInfo<'_>) + Send + Sync + 'static>;
@@ -672,6 +685,7 @@ impl RobotSession {
                 sample,
                 exposed,
                 rgb: self.camera.last_rgb(),
+                world: &self.world,
             });
         }
         self.advance(t, period)?;

@@ -126,6 +126,12 @@ pub fn run(args: &RobotArgs, out: &mut dyn Write) -> anyhow::Result<Outcome> {
         .out
         .clone()
         .unwrap_or_else(|| PathBuf::from("out/robot"));
+    if let Some(rrd) = &args.rrd {
+        if !cfg!(feature = "rerun") {
+            anyhow::bail!("--rrd: {}", crate::batch::RRD_FEATURE);
+        }
+        crate::frames::check_new_file(rrd, args.force)?;
+    }
     prepare_dir(&dir, &ROBOT_FILES, args.force)?;
     let mut frames = match &args.frames {
         Some(d) => Some(FrameWriter::create(d, args.force)?),
@@ -151,9 +157,19 @@ pub fn run(args: &RobotArgs, out: &mut dyn Write) -> anyhow::Result<Outcome> {
         dry_run: args.dry_run,
         speed_scale,
         duration_s: args.duration,
-        keep_colour: frames.is_some(),
+        keep_colour: frames.is_some() || args.rrd.is_some(),
     };
     let session = RobotSession::connect(&loaded, options, interrupt)?;
+    #[cfg(feature = "rerun")]
+    let mut recorder = match &args.rrd {
+        Some(path) => {
+            let title = format!("{} on the UR at {}", loaded.method, arm.ur);
+            Some(crate::rrd::RrdRecorder::create(path, args.force, &title)?)
+        }
+        None => None,
+    };
+    #[cfg(feature = "rerun")]
+    let mut rrd_error: Option<anyhow::Error> = None;
     let q = session.start_q();
     writeln!(
         out,
@@ -182,10 +198,26 @@ pub fn run(args: &RobotArgs, out: &mut dyn Write) -> anyhow::Result<Outcome> {
         {
             frame_error = Some(e);
         }
+        #[cfg(feature = "rerun")]
+        if let Some(r) = recorder.as_mut()
+            && rrd_error.is_none()
+            && let Err(e) = record_period(r, view)
+        {
+            rrd_error = Some(e);
+        }
     });
     bar.finish_and_clear();
     write_run(&dir, &scenario, &run)?;
     let stop = &run.stop;
+    #[cfg(feature = "rerun")]
+    let recorded = match recorder {
+        Some(r) => {
+            let ok = stop.kind == StopKind::Finished && crate::run::succeeded(&run.result);
+            let outcome = format!("stopped at {:.2} s: {}", stop.t_s, stop.reason);
+            Some(r.finish_with(&outcome, ok))
+        }
+        None => None,
+    };
     writeln!(
         out,
         "stopped at {:.2} s: {} ({:?}); arm and base commanded to zero {:.2} ms after",
@@ -223,6 +255,24 @@ pub fn run(args: &RobotArgs, out: &mut dyn Write) -> anyhow::Result<Outcome> {
             .as_ref()
             .map_or(String::new(), |f| format!("; {} frames", f.written()))
     )?;
+    #[cfg(feature = "rerun")]
+    match recorded {
+        Some(Ok(r)) if rrd_error.is_none() => writeln!(
+            out,
+            "  recorded {} ({:.1} MB: {} periods, {} frames)",
+            r.path.display(),
+            r.bytes as f64 / 1e6,
+            r.periods,
+            r.frames
+        )?,
+        Some(Ok(_)) => {}
+        Some(Err(e)) => return Err(e.context("recording the run")),
+        None => {}
+    }
+    #[cfg(feature = "rerun")]
+    if let Some(e) = rrd_error {
+        return Err(e.context("recording the run"));
+    }
     if let Some(e) = frame_error {
         return Err(e.context("saving the camera frames"));
     }
@@ -236,4 +286,24 @@ pub fn run(args: &RobotArgs, out: &mut dyn Write) -> anyhow::Result<Outcome> {
     } else {
         Outcome::Failed
     })
+}
+
+/// Records one period of `hvs robot` (the first also starts the recording): the local world,
+/// the sample, the simulator's frame when one was exposed.
+#[cfg(feature = "rerun")]
+fn record_period(
+    r: &mut crate::rrd::RrdRecorder,
+    view: &super::PeriodView<'_>,
+) -> anyhow::Result<()> {
+    if !r.started() {
+        r.start(view.world)?;
+    }
+    r.record_world(view.world)?;
+    r.record_sample(view.sample)?;
+    if view.exposed
+        && let Some(rgb) = view.rgb
+    {
+        r.record_rgb(rgb, view.sample.t)?;
+    }
+    Ok(())
 }
