@@ -87,6 +87,20 @@ pub struct RrdSummary {
     pub periods: usize,
 }
 
+impl std::fmt::Display for RrdSummary {
+    /// `recorded FILE (X MB: N periods, M frames)`.
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(
+            f,
+            "recorded {} ({:.1} MB: {} periods, {} frames)",
+            self.path.display(),
+            self.bytes as f64 / 1e6,
+            self.periods,
+            self.frames
+        )
+    }
+}
+
 /// One body of the scene as recorded.
 struct Body {
     name: String,

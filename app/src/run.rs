@@ -216,15 +216,7 @@ pub fn run(args: &RunArgs, out: &mut dyn Write) -> anyhow::Result<Outcome> {
     write_result(out, &result, &dir, frames.as_ref())?;
     #[cfg(feature = "rerun")]
     if let Some(recorder) = recorder {
-        let r = recorder.finish(&result)?;
-        writeln!(
-            out,
-            "  recorded {} ({:.1} MB: {} periods, {} frames)",
-            r.path.display(),
-            r.bytes as f64 / 1e6,
-            r.periods,
-            r.frames
-        )?;
+        writeln!(out, "  {}", recorder.finish(&result)?)?;
     }
     Ok(if succeeded(&result) {
         Outcome::Success

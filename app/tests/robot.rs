@@ -6,6 +6,8 @@
 //! lock), to keep their timing apart on a small machine.
 #![allow(missing_docs, clippy::unwrap_used)]
 
+mod common;
+
 use std::path::{Path, PathBuf};
 use std::process::Command;
 use std::sync::atomic::{AtomicBool, Ordering};
@@ -741,37 +743,10 @@ fn bad_input_is_a_clear_error_and_nothing_moves() {
 
 #[test]
 fn the_emulator_binary_serves_a_dry_run_of_the_robot_binary() {
-    use std::io::BufRead;
     let _serial = serial();
     let dir = temp("binaries");
-    let mut emulator = Command::new(env!("CARGO_BIN_EXE_hvs"))
-        .args([
-            "emulate",
-            "ur",
-            "--sim",
-            "--rtde-port",
-            "0",
-            "--secondary-port",
-            "0",
-        ])
-        .args(["--seconds", "20"])
-        .stdout(std::process::Stdio::piped())
-        .spawn()
-        .unwrap();
-    let mut banner = String::new();
-    std::io::BufReader::new(emulator.stdout.take().unwrap())
-        .read_line(&mut banner)
-        .unwrap();
+    let (mut emulator, banner, rtde, secondary) = common::spawn_ur_emulator(20);
     println!("{}", banner.trim());
-    let port_after = |key: &str| -> u16 {
-        let rest = &banner[banner.find(key).unwrap() + key.len()..];
-        let addr = rest.split([',', ' ', '\n']).next().unwrap();
-        addr.rsplit(':').next().unwrap().parse().unwrap()
-    };
-    let (rtde, secondary) = (
-        port_after("RTDE on "),
-        port_after("secondary interface on "),
-    );
     let config = dir.join("robot.toml");
     std::fs::write(
         &config,

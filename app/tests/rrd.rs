@@ -2,6 +2,8 @@
 //! documented entities over the episode's whole simulated time.
 #![allow(missing_docs, clippy::unwrap_used)]
 
+mod common;
+
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
@@ -433,33 +435,16 @@ fn a_batch_records_its_failed_episodes() {
 #[test]
 fn a_robot_run_is_recorded() {
     let _serial = serial();
-    use std::io::BufRead;
     let dir = temp_dir("robot");
-    let mut emulator = Command::new(env!("CARGO_BIN_EXE_hvs"))
-        .args(["emulate", "ur", "--sim", "--rtde-port", "0"])
-        .args(["--secondary-port", "0", "--seconds", "30"])
-        .stdout(std::process::Stdio::piped())
-        .spawn()
-        .unwrap();
-    let mut banner = String::new();
-    std::io::BufReader::new(emulator.stdout.take().unwrap())
-        .read_line(&mut banner)
-        .unwrap();
-    let port_after = |key: &str| -> u16 {
-        let rest = &banner[banner.find(key).unwrap() + key.len()..];
-        let addr = rest.split([',', ' ', '\n']).next().unwrap();
-        addr.rsplit(':').next().unwrap().parse().unwrap()
-    };
+    let (mut emulator, _, rtde, secondary) = common::spawn_ur_emulator(30);
     let config = dir.join("robot.toml");
     std::fs::write(
         &config,
         format!(
             // A debug build on a loaded 2-core machine: the state may be 150 ms old (as in
             // tests/robot.rs).
-            "[arm]\nur = \"127.0.0.1\"\nrtde_port = {}\nsecondary_port = {}\n\
-             [safety]\nstale_state_s = 0.15\n",
-            port_after("RTDE on "),
-            port_after("secondary interface on ")
+            "[arm]\nur = \"127.0.0.1\"\nrtde_port = {rtde}\nsecondary_port = {secondary}\n\
+             [safety]\nstale_state_s = 0.15\n"
         ),
     )
     .unwrap();

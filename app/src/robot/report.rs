@@ -257,14 +257,7 @@ pub fn run(args: &RobotArgs, out: &mut dyn Write) -> anyhow::Result<Outcome> {
     )?;
     #[cfg(feature = "rerun")]
     match recorded {
-        Some(Ok(r)) if rrd_error.is_none() => writeln!(
-            out,
-            "  recorded {} ({:.1} MB: {} periods, {} frames)",
-            r.path.display(),
-            r.bytes as f64 / 1e6,
-            r.periods,
-            r.frames
-        )?,
+        Some(Ok(r)) if rrd_error.is_none() => writeln!(out, "  {r}")?,
         Some(Ok(_)) => {}
         Some(Err(e)) => return Err(e.context("recording the run")),
         None => {}
