@@ -231,12 +231,13 @@ pub struct RobotArgs {
     /// Output directory for run.csv, summary.json and the figures [default: out/robot].
     #[arg(long, value_name = "DIR")]
     pub out: Option<PathBuf>,
-    /// Also save the camera frames as DIR/frame_NNNNNN.png.
+    /// Also save the camera frames as DIR/frame_NNNNNN.png: the simulator's in colour, a real
+    /// camera's (ROS 2, V4L2, recorded frames) as the loop read them, grey.
     #[arg(long, value_name = "DIR")]
     pub frames: Option<PathBuf>,
     /// Also record the run for the Rerun viewer (the local world the UR's joints and the base
-    /// are mirrored in, the loop's series, the simulator's camera frames; needs the cargo
-    /// feature `rerun`).
+    /// are mirrored in, the loop's series, the camera frames; needs the cargo feature
+    /// `rerun`).
     #[arg(long, value_name = "FILE.rrd")]
     pub rrd: Option<PathBuf>,
     /// Every speed limit (arm joints, base) times this, 0 to 1 [default: the config's, 0.25].

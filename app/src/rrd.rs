@@ -440,13 +440,27 @@ impl RrdRecorder {
 
     /// Records a colour frame exposed at `stamp` (s) unless one with that stamp was.
     pub fn record_rgb(&mut self, rgb: &image::RgbImage, stamp: f64) -> anyhow::Result<()> {
+        self.record_image(rgb, stamp)
+    }
+
+    /// Records a grey frame (a camera's, as the detector read it) exposed at `stamp` (s)
+    /// unless one with that stamp was.
+    pub fn record_grey(&mut self, grey: &image::GrayImage, stamp: f64) -> anyhow::Result<()> {
+        self.record_image(grey, stamp)
+    }
+
+    fn record_image<I>(&mut self, image: &I, stamp: f64) -> anyhow::Result<()>
+    where
+        I: image::GenericImageView,
+        I::Pixel: image::PixelWithColorType,
+    {
         if self.last_frame == Some(stamp) {
             return Ok(());
         }
         self.last_frame = Some(stamp);
         self.jpeg.clear();
         image::codecs::jpeg::JpegEncoder::new_with_quality(&mut self.jpeg, JPEG_QUALITY)
-            .encode_image(rgb)
+            .encode_image(image)
             .context("cannot encode a camera frame as JPEG")?;
         self.set_time(stamp);
         self.rec

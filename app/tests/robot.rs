@@ -1168,6 +1168,40 @@ fn a_dry_run_replays_recorded_frames() {
         run.periods.iter().all(|p| p.sequence.is_none()),
         "a dry run sends nothing"
     );
+    // `--frames` keeps the frames the loop took, as the detector read them (grey); so does
+    // `--rrd` where it is built in.
+    let saved = dir.join("saved");
+    let mut robot = hvs_robot(&path, &dir.join("out"), &["--dry-run", "--duration", "1"]);
+    robot.arg("--frames").arg(&saved);
+    if cfg!(feature = "rerun") {
+        robot.arg("--rrd").arg(dir.join("replay.rrd"));
+    }
+    let o = robot.output().unwrap();
+    let stdout = String::from_utf8_lossy(&o.stdout);
+    assert_eq!(
+        o.status.code(),
+        Some(0),
+        "{stdout}{}",
+        String::from_utf8_lossy(&o.stderr)
+    );
+    let mut pngs: Vec<PathBuf> = std::fs::read_dir(&saved)
+        .unwrap()
+        .map(|e| e.unwrap().path())
+        .filter(|p| p.extension().is_some_and(|x| x == "png"))
+        .collect();
+    pngs.sort();
+    assert!(
+        (8..=10).contains(&pngs.len()) && stdout.contains(&format!("; {} frames", pngs.len())),
+        "{} frames: {stdout}",
+        pngs.len()
+    );
+    if cfg!(feature = "rerun") {
+        let recorded = format!("periods, {} frames)", pngs.len());
+        assert!(stdout.contains(&recorded), "{stdout}");
+    }
+    let first = image::open(&pngs[0]).unwrap();
+    assert_eq!(first.color(), image::ColorType::L8);
+    assert_eq!((first.width(), first.height()), (1280, 720));
     emulator.shutdown();
 }
 

@@ -20,7 +20,7 @@ use std::time::{Duration, Instant};
 
 use hvs_control::grasp::{GraspTask, Phase};
 use hvs_control::kinematics::{ARM_DOF, ArmJoints};
-use hvs_control::robot::{Arm, MobileBase};
+use hvs_control::robot::{Arm, Camera, Frame, MobileBase};
 use hvs_control::servo_loop::StepStatus;
 use hvs_hardware::ur::UrArm;
 use hvs_sim::{
@@ -200,8 +200,11 @@ pub struct PeriodView<'a> {
     pub sample: &'a Sample,
     /// Whether a frame was exposed at its start.
     pub exposed: bool,
-    /// The last colour frame (with `keep_colour`).
+    /// The simulator's last colour frame (with `keep_colour` and the simulator's camera).
     pub rgb: Option<&'a image::RgbImage>,
+    /// The frame the loop took from a camera other than the simulator's in this period (with
+    /// `keep_colour`), as the detector read it.
+    pub taken: Option<&'a Frame>,
     /// The local world (the UR's joints and the base mirrored in it) at the period's start.
     pub world: &'a SimWorld,
 }
@@ -213,8 +216,36 @@ impl std::fmt::Debug for PeriodView<'_> {
             .field("sample", &self.sample)
             .field("exposed", &self.exposed)
             .field("rgb", &self.rgb.map(|i| i.dimensions()))
+            .field("taken", &self.taken.map(|f| (f.sequence, f.stamp_secs)))
             .field("world_time_secs", &self.world.time_secs())
             .finish()
+    }
+}
+
+/// A camera that keeps a copy of each frame the loop takes from it (when `keep`).
+struct Tap<'a> {
+    camera: &'a mut dyn Camera,
+    keep: bool,
+    taken: Option<Frame>,
+}
+
+impl Camera for Tap<'_> {
+    fn intrinsics(&self) -> hvs_control::camera::Intrinsics {
+        self.camera.intrinsics()
+    }
+
+    fn distortion(&self) -> Option<hvs_control::distortion::Distortion> {
+        self.camera.distortion()
+    }
+
+    fn latest_frame(&mut self) -> hvs_control::Result<Option<Frame>> {
+        let frame = self.camera.latest_frame()?;
+        if self.keep
+            && let Some(f) = &frame
+        {
+            self.taken = Some(f.clone());
+        }
+        Ok(frame)
     }
 }
 
@@ -600,11 +631,25 @@ impl RobotSession {
             fault: std::cell::RefCell::new(None),
         };
         let frames = self.frames.as_mut().and_then(|f| f.camera.as_mut());
-        let step = match (&mut self.ros_camera, frames, &mut self.v4l2) {
-            (Some(link), _, _) => self.task.step(&mut stack, &mut link.camera),
-            (None, Some(frames), _) => self.task.step(&mut stack, frames),
-            (None, None, Some(v4l2)) => self.task.step(&mut stack, v4l2),
-            (None, None, None) => self.task.step(&mut stack, &mut self.camera),
+        let source: Option<&mut dyn Camera> = match (&mut self.ros_camera, frames, &mut self.v4l2) {
+            (Some(link), _, _) => Some(&mut link.camera),
+            (None, Some(frames), _) => Some(frames),
+            (None, None, Some(v4l2)) => Some(v4l2),
+            (None, None, None) => None,
+        };
+        let (external, mut taken) = (source.is_some(), None);
+        let step = match source {
+            Some(camera) => {
+                let mut tap = Tap {
+                    camera,
+                    keep: self.options.keep_colour,
+                    taken: None,
+                };
+                let step = self.task.step(&mut stack, &mut tap);
+                taken = tap.taken;
+                step
+            }
+            None => self.task.step(&mut stack, &mut self.camera),
         };
         let (sent, base, fault) = (stack.sent, stack.base, stack.fault.into_inner());
         if let Some(fault) = fault {
@@ -684,7 +729,12 @@ impl RobotSession {
                 index,
                 sample,
                 exposed,
-                rgb: self.camera.last_rgb(),
+                rgb: if external {
+                    None
+                } else {
+                    self.camera.last_rgb()
+                },
+                taken: taken.as_ref(),
                 world: &self.world,
             });
         }

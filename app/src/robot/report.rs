@@ -192,9 +192,9 @@ pub fn run(args: &RobotArgs, out: &mut dyn Write) -> anyhow::Result<Outcome> {
             bar.set_position(view.index as u64 + 1);
             bar.set_message(message);
         }
-        if let (Some(writer), true, Some(rgb)) = (frames.as_mut(), view.exposed, view.rgb)
+        if let Some(writer) = frames.as_mut()
             && frame_error.is_none()
-            && let Err(e) = writer.write(view.index, view.sample.t, rgb)
+            && let Err(e) = save_frame(writer, view)
         {
             frame_error = Some(e);
         }
@@ -297,6 +297,20 @@ fn record_period(
         && let Some(rgb) = view.rgb
     {
         r.record_rgb(rgb, view.sample.t)?;
+    }
+    if let Some(frame) = view.taken {
+        r.record_grey(&frame.image, frame.stamp_secs)?;
+    }
+    Ok(())
+}
+
+/// Saves the period's frame: the simulator's colour frame when one was exposed, else the frame
+/// the loop took from the camera (grey, stamped with its exposure time).
+fn save_frame(writer: &mut FrameWriter, view: &super::PeriodView<'_>) -> anyhow::Result<()> {
+    if let (true, Some(rgb)) = (view.exposed, view.rgb) {
+        writer.write(view.index, view.sample.t, rgb)?;
+    } else if let Some(frame) = view.taken {
+        writer.write_grey(view.index, frame.stamp_secs, &frame.image)?;
     }
     Ok(())
 }
