@@ -1203,6 +1203,8 @@ fn a_dry_run_replays_recorded_frames() {
     assert_eq!(first.color(), image::ColorType::L8);
     assert_eq!((first.width(), first.height()), (1280, 720));
     emulator.shutdown();
+    // The paper episode's frames: about 460 MB.
+    std::fs::remove_dir_all(&dir).unwrap();
 }
 
 /// The emulated arm has not moved from `start` (beyond its sag under gravity while held).
