@@ -482,11 +482,20 @@ impl RrdRecorder {
             (false, Some(why)) => (format!("failed: {why}"), false),
             (false, None) => (format!("failed: {}", result.outcome().name()), false),
         };
-        self.finish_with(&text, ok)
+        self.finish_with(&text, ok, None)
     }
 
-    /// Records `outcome` in `phase` (a warning unless `ok`) and closes the file.
-    pub fn finish_with(self, outcome: &str, ok: bool) -> anyhow::Result<RrdSummary> {
+    /// Records `outcome` in `phase` (a warning unless `ok`; at `t_s` if given, else at the last
+    /// time recorded) and closes the file.
+    pub fn finish_with(
+        self,
+        outcome: &str,
+        ok: bool,
+        t_s: Option<f64>,
+    ) -> anyhow::Result<RrdSummary> {
+        if let Some(t) = t_s {
+            self.set_time(t);
+        }
         let level = if ok {
             TextLogLevel::INFO
         } else {

@@ -981,10 +981,58 @@ fn the_hil_episode_grasps_with_the_base_and_the_camera_over_ros2() {
     // reads them back over DDS.
     let extra = format!("{}{}", ros2_base(63), ros2_camera(63));
     let path = robot_toml(&dir, &emulator, &extra);
+    // A third node hears the images: their header stamps are the system time, as a camera
+    // driver's are.
+    let listener_node = RosNode::new(
+        &NodeConfig::loopback()
+            .with_domain(63)
+            .with_name("image_listener"),
+    )
+    .unwrap();
+    let heard: Arc<Mutex<Vec<(f64, f64)>>> = Arc::default();
+    let sink = heard.clone();
+    let _images = listener_node
+        .listen::<Image, _>(
+            "hvs_test/image_raw",
+            &Qos::ROS_DEFAULT,
+            Duration::from_millis(20),
+            move |d| {
+                if let Delivery::Sample(image, _) = d {
+                    let now = std::time::SystemTime::now()
+                        .duration_since(std::time::UNIX_EPOCH)
+                        .unwrap()
+                        .as_secs_f64();
+                    sink.lock()
+                        .unwrap()
+                        .push((image.header.stamp.as_secs(), now));
+                }
+            },
+        )
+        .unwrap();
     let (session, _) = connect(&path, false, None);
     let run = session.run(&mut |_| {});
     let r = &run.result;
     let summary = hvs::robot::robot_summary(&run);
+    let stamps = heard.lock().unwrap().clone();
+    let exposed: Vec<f64> = stamps
+        .iter()
+        .filter(|(stamp, _)| *stamp > 0.0)
+        .map(|(stamp, now)| now - stamp)
+        .collect();
+    assert!(
+        exposed.len() > 200 && exposed.iter().all(|lag| (0.0..1.0).contains(lag)),
+        "{} images; header stamp to receipt (s): {:?}",
+        exposed.len(),
+        &exposed[..exposed.len().min(10)]
+    );
+    // On the run's clock, the frames are as old as the loop says: frame to command in ms.
+    let frame_to_command = summary["latency_ms"]["frame_to_command"]["median"]
+        .as_f64()
+        .unwrap();
+    assert!(
+        (0.0..100.0).contains(&frame_to_command),
+        "{frame_to_command} ms"
+    );
     println!(
         "HIL ros2 camera: {}",
         serde_json::to_string_pretty(&summary["latency_ms"]).unwrap()

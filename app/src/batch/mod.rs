@@ -296,7 +296,6 @@ fn error_record(
     }
 }
 
-/// Re-runs a failed episode (deterministic: the same frames, bit for bit) saving its frames.
 /// Runs a failed episode again (it is deterministic) to keep its evidence: its frames into
 /// `frames` (a directory), its Rerun recording into `rrd` (a file; only with the feature
 /// `rerun`). Returns the recording's size (bytes).

@@ -314,7 +314,11 @@ impl RobotSession {
             BaseSource::Ros2 => Some(connect_base(&c.base, scenario.base())?),
         };
         let mut camera = SimCamera::new(&world)?;
-        camera.keep_colour(options.keep_colour);
+        // Colour frames are the simulator's camera's only: with another camera the loop keeps
+        // the frames it takes from that one.
+        camera.keep_colour(
+            options.keep_colour && matches!(c.camera.source, config::CameraSource::Sim),
+        );
         let frames = match &c.camera.source {
             config::CameraSource::Frames(dir) => {
                 use hvs_control::robot::Camera;
@@ -505,6 +509,9 @@ impl RobotSession {
                 ),
             }
         }
+        if let Some(link) = &mut self.ros_camera {
+            link.restart_clock(self.clock);
+        }
         if let Some(v) = &mut self.v4l2
             && let Err(e) = v.restart_clock(self.clock)
         {
@@ -632,7 +639,7 @@ impl RobotSession {
         };
         let frames = self.frames.as_mut().and_then(|f| f.camera.as_mut());
         let source: Option<&mut dyn Camera> = match (&mut self.ros_camera, frames, &mut self.v4l2) {
-            (Some(link), _, _) => Some(&mut link.camera),
+            (Some(link), _, _) => Some(link),
             (None, Some(frames), _) => Some(frames),
             (None, None, Some(v4l2)) => Some(v4l2),
             (None, None, None) => None,

@@ -209,12 +209,16 @@ pub fn run(args: &RobotArgs, out: &mut dyn Write) -> anyhow::Result<Outcome> {
     bar.finish_and_clear();
     write_run(&dir, &scenario, &run)?;
     let stop = &run.stop;
+    let ok = if run.dry_run {
+        stop.kind.is_clean()
+    } else {
+        stop.kind == StopKind::Finished && crate::run::succeeded(&run.result)
+    };
     #[cfg(feature = "rerun")]
     let recorded = match recorder {
         Some(r) => {
-            let ok = stop.kind == StopKind::Finished && crate::run::succeeded(&run.result);
             let outcome = format!("stopped at {:.2} s: {}", stop.t_s, stop.reason);
-            Some(r.finish_with(&outcome, ok))
+            Some(r.finish_with(&outcome, ok, Some(stop.t_s)))
         }
         None => None,
     };
@@ -269,11 +273,6 @@ pub fn run(args: &RobotArgs, out: &mut dyn Write) -> anyhow::Result<Outcome> {
     if let Some(e) = frame_error {
         return Err(e.context("saving the camera frames"));
     }
-    let ok = if run.dry_run {
-        stop.kind.is_clean()
-    } else {
-        stop.kind == StopKind::Finished && crate::run::succeeded(r)
-    };
     Ok(if ok {
         Outcome::Success
     } else {

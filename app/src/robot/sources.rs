@@ -21,7 +21,21 @@ pub(super) struct RosCameraLink {
     pub(super) camera: RosCamera,
     /// With `publish_sim`: its own node, as a camera driver would be.
     publisher: Option<(ImagePublisher, RosNode)>,
+    /// The run clock's zero in the images' header time: seconds since the Unix epoch, the
+    /// system time ROS drivers stamp with. The loop sees the frames on the run's clock.
+    epoch_offset_s: f64,
 }
+
+/// The system time (s since the Unix epoch).
+fn epoch_now_s() -> f64 {
+    std::time::SystemTime::now()
+        .duration_since(std::time::UNIX_EPOCH)
+        .map_or(0.0, |d| d.as_secs_f64())
+}
+
+/// How closely a frame's header stamp must come back as published (s): the conversions through
+/// the epoch lose about 1 µs.
+const ECHO_STAMP_TOLERANCE_S: f64 = 1e-5;
 
 /// A recorded frame directory played back from the run's start (opened when the run starts).
 pub(super) struct FramesSource {
@@ -34,7 +48,33 @@ pub(super) struct FramesSource {
 /// How long a frame published by this process may take to come back (s).
 const FRAME_ECHO_S: f64 = 0.1;
 
+impl hvs_control::robot::Camera for RosCameraLink {
+    fn intrinsics(&self) -> hvs_control::camera::Intrinsics {
+        self.camera.intrinsics()
+    }
+
+    fn distortion(&self) -> Option<hvs_control::distortion::Distortion> {
+        self.camera.distortion()
+    }
+
+    /// The newest frame, stamped on the run's clock (its header stamp less
+    /// [`RosCameraLink::restart_clock`]'s epoch offset).
+    fn latest_frame(&mut self) -> hvs_control::Result<Option<hvs_control::robot::Frame>> {
+        let frame = hvs_control::robot::Camera::latest_frame(&mut self.camera)?;
+        Ok(frame.map(|mut f| {
+            f.stamp_secs -= self.epoch_offset_s;
+            f
+        }))
+    }
+}
+
 impl RosCameraLink {
+    /// Puts the run clock's zero at `clock`: header stamps (system time) minus the system
+    /// time at `clock` are the frames' times on the run's clock.
+    pub(super) fn restart_clock(&mut self, clock: Instant) {
+        self.epoch_offset_s = epoch_now_s() - clock.elapsed().as_secs_f64();
+    }
+
     /// Whether the local renderer's frames are published on the topic (`publish_sim`).
     pub(super) fn publishes_sim(&self) -> bool {
         self.publisher.is_some()
@@ -57,13 +97,17 @@ impl RosCameraLink {
             && let Some(frame) = hvs_control::robot::Camera::latest_frame(local)
                 .map_err(|e| (StopKind::DeviceError, format!("camera: {e}")))?
         {
+            // Stamped with the system time, as a camera driver stamps.
+            let header_stamp = frame.stamp_secs + self.epoch_offset_s;
             publisher
-                .publish_gray(&frame.image, frame.stamp_secs)
+                .publish_gray(&frame.image, header_stamp)
                 .map_err(|e| (StopKind::DeviceError, format!("camera publisher: {e}")))?;
             let deadline = Instant::now() + Duration::from_secs_f64(FRAME_ECHO_S);
             loop {
                 match self.camera.pending() {
-                    Some(Ok(stamp)) if (stamp - frame.stamp_secs).abs() < 1e-6 => break,
+                    Some(Ok(stamp)) if (stamp - header_stamp).abs() < ECHO_STAMP_TOLERANCE_S => {
+                        break;
+                    }
                     // A malformed message (another publisher on the topic): the loop stops on it.
                     Some(Err(e)) => {
                         return Err((StopKind::DeviceError, format!("ROS 2 camera: {e}")));
@@ -156,7 +200,11 @@ pub(super) fn connect_camera(
     camera
         .wait_for_frame(Duration::from_secs_f64(FIRST_FRAME_S))
         .map_err(fail)?;
-    Ok(RosCameraLink { camera, publisher })
+    Ok(RosCameraLink {
+        camera,
+        publisher,
+        epoch_offset_s: epoch_now_s(),
+    })
 }
 
 /// Joins the ROS domain and waits for the base's first odometry; its frame is put where the
