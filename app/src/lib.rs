@@ -23,6 +23,10 @@ pub mod run;
 pub mod servo_camera;
 pub mod snapshot;
 
+/// What `--rrd` and `--rrd-on-failure` answer in a build without recordings.
+pub const RRD_FEATURE: &str = "this hvs was built without Rerun recordings; build it with \
+`cargo build --release -p hvs --features rerun`";
+
 /// How a command that ran to its end went: what the exit code says (an error, bad input or a
 /// set-up failure, is the other outcome).
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]

@@ -117,8 +117,6 @@ pub struct RrdRecorder {
     bodies: Vec<Body>,
     paths: [Vec<[f32; 3]>; 4],
     phase: Option<&'static str>,
-    /// Whether [`RrdRecorder::start`] ran.
-    started: bool,
     /// The exposure time of the last frame recorded.
     last_frame: Option<f64>,
     frames: usize,
@@ -202,7 +200,6 @@ impl RrdRecorder {
             bodies: Vec::new(),
             paths: Default::default(),
             phase: None,
-            started: false,
             last_frame: None,
             frames: 0,
             periods: 0,
@@ -336,14 +333,8 @@ impl RrdRecorder {
     /// Logs what does not change (the shapes, the fixed bodies, the pinhole, the series' names)
     /// from the world at its start: first, before any other record.
     pub fn start(&mut self, world: &SimWorld) -> anyhow::Result<()> {
-        self.started = true;
         self.log_static(world)
             .map_err(|e| rerun_error(&self.path, e))
-    }
-
-    /// Whether [`RrdRecorder::start`] ran.
-    pub fn started(&self) -> bool {
-        self.started
     }
 
     /// Records the episode's newest control period (its sample, at the period's start) and the

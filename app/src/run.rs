@@ -88,23 +88,11 @@ pub fn run_episode_observed(
     scenario: &Scenario,
     options: EpisodeOptions,
     bar: &ProgressBar,
-    mut frames: Option<&mut FrameWriter>,
-    mut observer: Option<&mut dyn EpisodeObserver>,
+    frames: Option<&mut FrameWriter>,
+    observer: Option<&mut dyn EpisodeObserver>,
 ) -> anyhow::Result<EpisodeResult> {
     let mut episode = Episode::new(scenario, options)?;
-    let colour = frames.is_some() || observer.as_ref().is_some_and(|o| o.wants_colour());
-    episode.camera_mut().keep_colour(colour);
-    if let Some(o) = observer.as_deref_mut() {
-        o.start(&episode)?;
-    }
-    while !episode.is_finished() {
-        if let Some(o) = observer.as_deref_mut() {
-            o.world(&episode)?;
-        }
-        let rendered = episode.step()?;
-        if let Some(o) = observer.as_deref_mut() {
-            o.period(&episode)?;
-        }
+    drive_episode(&mut episode, frames, observer, &mut |episode| {
         let n = episode.samples().len();
         if let Some(s) = episode.samples().last() {
             let message = format!(
@@ -123,6 +111,35 @@ pub fn run_episode_observed(
                 bar.set_message(message);
             }
         }
+    })?;
+    bar.finish();
+    Ok(episode.finish())
+}
+
+/// Steps `episode` to its end: `observer` sees it before and after every period and at the
+/// end, `frames` gets every rendered frame (colour frames are kept for either), `progress` is
+/// called after every period.
+pub fn drive_episode(
+    episode: &mut Episode,
+    mut frames: Option<&mut FrameWriter>,
+    mut observer: Option<&mut dyn EpisodeObserver>,
+    progress: &mut dyn FnMut(&Episode),
+) -> anyhow::Result<()> {
+    let colour = frames.is_some() || observer.as_ref().is_some_and(|o| o.wants_colour());
+    episode.camera_mut().keep_colour(colour);
+    if let Some(o) = observer.as_deref_mut() {
+        o.start(episode)?;
+    }
+    while !episode.is_finished() {
+        if let Some(o) = observer.as_deref_mut() {
+            o.world(episode)?;
+        }
+        let rendered = episode.step()?;
+        if let Some(o) = observer.as_deref_mut() {
+            o.period(episode)?;
+        }
+        progress(episode);
+        let n = episode.samples().len();
         if let (Some(writer), true, Some(s)) =
             (frames.as_deref_mut(), rendered, episode.samples().last())
             && let Some(rgb) = episode.camera().last_rgb()
@@ -131,10 +148,9 @@ pub fn run_episode_observed(
         }
     }
     if let Some(o) = observer {
-        o.world(&episode)?;
+        o.world(episode)?;
     }
-    bar.finish();
-    Ok(episode.finish())
+    Ok(())
 }
 
 /// Whether an episode did what it is for: the grasp pose reached and the bottle held.
@@ -174,7 +190,7 @@ pub fn run(args: &RunArgs, out: &mut dyn Write) -> anyhow::Result<Outcome> {
         .unwrap_or_else(|| PathBuf::from("out").join(method.name()));
     if let Some(rrd) = &args.rrd {
         if !cfg!(feature = "rerun") {
-            anyhow::bail!("--rrd: {}", crate::batch::RRD_FEATURE);
+            anyhow::bail!("--rrd: {}", crate::RRD_FEATURE);
         }
         check_new_file(rrd, args.force)?;
     }

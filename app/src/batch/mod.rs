@@ -322,40 +322,18 @@ fn replay_failure(
         }
         None => None,
     };
+    #[cfg(feature = "rerun")]
+    let observer = recorder
+        .as_mut()
+        .map(|r| r as &mut dyn crate::run::EpisodeObserver);
     #[cfg(not(feature = "rerun"))]
-    if rrd.is_some() {
-        bail!("{RRD_FEATURE}");
-    }
+    let observer = match rrd {
+        Some(_) => bail!("{}", crate::RRD_FEATURE),
+        None => None,
+    };
     let mut episode =
         Episode::with_renderer(scenario, EpisodeOptions::new(method), renderer.take())?;
-    episode.camera_mut().keep_colour(true);
-    #[cfg(feature = "rerun")]
-    if let Some(r) = recorder.as_mut() {
-        crate::run::EpisodeObserver::start(r, &episode)?;
-    }
-    let mut period = 0;
-    while !episode.is_finished() {
-        #[cfg(feature = "rerun")]
-        if let Some(r) = recorder.as_mut() {
-            r.record_world(episode.world())?;
-        }
-        let rendered = episode.step()?;
-        #[cfg(feature = "rerun")]
-        if let Some(r) = recorder.as_mut() {
-            r.record_period(&episode)?;
-        }
-        if rendered
-            && let Some(w) = writer.as_mut()
-            && let (Some(rgb), Some(s)) = (episode.camera().last_rgb(), episode.samples().last())
-        {
-            w.write(period, s.t, rgb)?;
-        }
-        period += 1;
-    }
-    #[cfg(feature = "rerun")]
-    if let Some(r) = recorder.as_mut() {
-        r.record_world(episode.world())?;
-    }
+    crate::run::drive_episode(&mut episode, writer.as_mut(), observer, &mut |_| {})?;
     let (result, r) = episode.finish_with_renderer();
     *renderer = Some(r);
     #[cfg(feature = "rerun")]
@@ -401,10 +379,6 @@ fn failure_notes(
     }
 }
 
-/// What `--rrd` and `--rrd-on-failure` answer in a build without recordings.
-pub const RRD_FEATURE: &str = "this hvs was built without Rerun recordings; build it with \
-`cargo build --release -p hvs --features rerun`";
-
 /// Runs `hvs batch`.
 pub fn run(args: &BatchArgs, out: &mut dyn Write) -> anyhow::Result<Outcome> {
     if args.runs == 0 {
@@ -416,7 +390,7 @@ pub fn run(args: &BatchArgs, out: &mut dyn Write) -> anyhow::Result<Outcome> {
         bail!("--min-success {r}: must be 0 to 1");
     }
     if args.rrd_on_failure && !cfg!(feature = "rerun") {
-        bail!("--rrd-on-failure: {RRD_FEATURE}");
+        bail!("--rrd-on-failure: {}", crate::RRD_FEATURE);
     }
     let (scenario, text, scenario_file) = load_batch_scenario(args.scenario.as_deref())?;
     let shard = match &args.shard {

@@ -28,7 +28,7 @@ use hvs_sim::{
     TaskSettings,
 };
 use serde::Serialize;
-use sources::{FramesSource, RosCameraLink, V4l2Link, connect_base, connect_camera};
+use sources::{FramesSource, RosCameraLink, Tap, V4l2Link, connect_base, connect_camera};
 
 mod collect;
 pub mod config;
@@ -222,33 +222,6 @@ impl std::fmt::Debug for PeriodView<'_> {
     }
 }
 
-/// A camera that keeps a copy of each frame the loop takes from it (when `keep`).
-struct Tap<'a> {
-    camera: &'a mut dyn Camera,
-    keep: bool,
-    taken: Option<Frame>,
-}
-
-impl Camera for Tap<'_> {
-    fn intrinsics(&self) -> hvs_control::camera::Intrinsics {
-        self.camera.intrinsics()
-    }
-
-    fn distortion(&self) -> Option<hvs_control::distortion::Distortion> {
-        self.camera.distortion()
-    }
-
-    fn latest_frame(&mut self) -> hvs_control::Result<Option<Frame>> {
-        let frame = self.camera.latest_frame()?;
-        if self.keep
-            && let Some(f) = &frame
-        {
-            self.taken = Some(f.clone());
-        }
-        Ok(frame)
-    }
-}
-
 type PanicHook = Box<dyn Fn(&std::panic::PanicHookInfo<'_>) + Send + Sync + 'static>;
 /// When the panic hook ran, and when its stop went out.
 type HookStop = (Instant, Option<Instant>);
@@ -436,6 +409,11 @@ impl RobotSession {
     /// The scenario of the local world (its start joints the arm's).
     pub fn scenario(&self) -> &Scenario {
         &self.scenario
+    }
+
+    /// The local world (the UR's joints, and the base, mirrored in it).
+    pub fn world(&self) -> &SimWorld {
+        &self.world
     }
 
     fn period_secs(&self) -> f64 {
@@ -644,7 +622,7 @@ impl RobotSession {
             (None, None, Some(v4l2)) => Some(v4l2),
             (None, None, None) => None,
         };
-        let (external, mut taken) = (source.is_some(), None);
+        let mut taken = None;
         let step = match source {
             Some(camera) => {
                 let mut tap = Tap {
@@ -736,11 +714,8 @@ impl RobotSession {
                 index,
                 sample,
                 exposed,
-                rgb: if external {
-                    None
-                } else {
-                    self.camera.last_rgb()
-                },
+                // None with another camera: the simulator's then keeps no colour.
+                rgb: self.camera.last_rgb(),
                 taken: taken.as_ref(),
                 world: &self.world,
             });

@@ -128,7 +128,7 @@ pub fn run(args: &RobotArgs, out: &mut dyn Write) -> anyhow::Result<Outcome> {
         .unwrap_or_else(|| PathBuf::from("out/robot"));
     if let Some(rrd) = &args.rrd {
         if !cfg!(feature = "rerun") {
-            anyhow::bail!("--rrd: {}", crate::batch::RRD_FEATURE);
+            anyhow::bail!("--rrd: {}", crate::RRD_FEATURE);
         }
         crate::frames::check_new_file(rrd, args.force)?;
     }
@@ -164,7 +164,9 @@ pub fn run(args: &RobotArgs, out: &mut dyn Write) -> anyhow::Result<Outcome> {
     let mut recorder = match &args.rrd {
         Some(path) => {
             let title = format!("{} on the UR at {}", loaded.method, arm.ur);
-            Some(crate::rrd::RrdRecorder::create(path, args.force, &title)?)
+            let mut r = crate::rrd::RrdRecorder::create(path, args.force, &title)?;
+            r.start(session.world())?;
+            Some(r)
         }
         None => None,
     };
@@ -260,15 +262,12 @@ pub fn run(args: &RobotArgs, out: &mut dyn Write) -> anyhow::Result<Outcome> {
             .map_or(String::new(), |f| format!("; {} frames", f.written()))
     )?;
     #[cfg(feature = "rerun")]
-    match recorded {
-        Some(Ok(r)) if rrd_error.is_none() => writeln!(out, "  {r}")?,
-        Some(Ok(_)) => {}
-        Some(Err(e)) => return Err(e.context("recording the run")),
-        None => {}
-    }
-    #[cfg(feature = "rerun")]
-    if let Some(e) = rrd_error {
-        return Err(e.context("recording the run"));
+    if let Some(recorded) = recorded {
+        // Closing the file fails first, else a period that could not be recorded.
+        let r = recorded
+            .and_then(|r| rrd_error.map_or(Ok(r), Err))
+            .context("recording the run")?;
+        writeln!(out, "  {r}")?;
     }
     if let Some(e) = frame_error {
         return Err(e.context("saving the camera frames"));
@@ -280,16 +279,13 @@ pub fn run(args: &RobotArgs, out: &mut dyn Write) -> anyhow::Result<Outcome> {
     })
 }
 
-/// Records one period of `hvs robot` (the first also starts the recording): the local world,
-/// the sample, the simulator's frame when one was exposed.
+/// Records one period of `hvs robot`: the local world, the sample, the simulator's frame when
+/// one was exposed or the frame the loop took from another camera.
 #[cfg(feature = "rerun")]
 fn record_period(
     r: &mut crate::rrd::RrdRecorder,
     view: &super::PeriodView<'_>,
 ) -> anyhow::Result<()> {
-    if !r.started() {
-        r.start(view.world)?;
-    }
     r.record_world(view.world)?;
     r.record_sample(view.sample)?;
     if view.exposed

@@ -37,6 +37,33 @@ fn epoch_now_s() -> f64 {
 /// the epoch lose about 1 µs.
 const ECHO_STAMP_TOLERANCE_S: f64 = 1e-5;
 
+/// A camera that keeps a copy of each frame the loop takes from it (when `keep`).
+pub(super) struct Tap<'a> {
+    pub(super) camera: &'a mut dyn hvs_control::robot::Camera,
+    pub(super) keep: bool,
+    pub(super) taken: Option<hvs_control::robot::Frame>,
+}
+
+impl hvs_control::robot::Camera for Tap<'_> {
+    fn intrinsics(&self) -> hvs_control::camera::Intrinsics {
+        self.camera.intrinsics()
+    }
+
+    fn distortion(&self) -> Option<hvs_control::distortion::Distortion> {
+        self.camera.distortion()
+    }
+
+    fn latest_frame(&mut self) -> hvs_control::Result<Option<hvs_control::robot::Frame>> {
+        let frame = self.camera.latest_frame()?;
+        if self.keep
+            && let Some(f) = &frame
+        {
+            self.taken = Some(f.clone());
+        }
+        Ok(frame)
+    }
+}
+
 /// A recorded frame directory played back from the run's start (opened when the run starts).
 pub(super) struct FramesSource {
     pub(super) dir: std::path::PathBuf,
