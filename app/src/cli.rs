@@ -3,6 +3,7 @@
 use std::path::PathBuf;
 
 use clap::{Args, Parser, Subcommand};
+use hvs_control::law::Law;
 
 /// Whole-body hybrid visual servoing of a mobile manipulator (Li & Xiong 2020).
 #[derive(Debug, Parser)]
@@ -78,8 +79,8 @@ pub struct BatchArgs {
     #[arg(long, default_value_t = 1)]
     pub seed: u64,
     /// The laws, comma-separated.
-    #[arg(long, value_delimiter = ',', default_value = "hvs")]
-    pub methods: Vec<LawName>,
+    #[arg(long, value_delimiter = ',', default_value = "hvs", value_parser = law_parser())]
+    pub methods: Vec<Law>,
     /// Worker threads [default: the number of cores].
     #[arg(long)]
     pub jobs: Option<usize>,
@@ -121,6 +122,47 @@ pub enum EmulateCommand {
     /// A ROS 2 differential base over DDS: Twists from `cmd_vel` drive it, `nav_msgs/Odometry`
     /// goes out on `odom` (as `diff_drive_controller`).
     Base(EmulateBaseArgs),
+    /// The whole simulated robot behind the real one's protocols: the UR over RTDE, the base
+    /// and the eye-in-hand camera over ROS 2, one physics world.
+    Robot(EmulateRobotArgs),
+}
+
+/// `hvs emulate robot`.
+#[derive(Debug, Args)]
+pub struct EmulateRobotArgs {
+    /// The simulated robot, from this scenario's start (default: the embedded paper scenario).
+    #[arg(long, value_name = "SCENARIO.toml", num_args = 0..=1)]
+    pub sim: Option<Option<PathBuf>>,
+    /// RTDE port (0: a free one).
+    #[arg(long, default_value_t = 30004)]
+    pub rtde_port: u16,
+    /// Secondary interface port (0: a free one).
+    #[arg(long, default_value_t = 30002)]
+    pub secondary_port: u16,
+    /// The controller series: cb3 (125 Hz) or e-series (500 Hz).
+    #[arg(long, default_value = "e-series")]
+    pub series: String,
+    /// The ROS domain (`ROS_DOMAIN_ID`), 0 to 232.
+    #[arg(long, default_value_t = 0)]
+    pub domain: u16,
+    /// Talk DDS on 127.0.0.1 only (default: every interface, as a ROS 2 node).
+    #[arg(long)]
+    pub loopback: bool,
+    /// The base's Twist topic.
+    #[arg(long, default_value = "cmd_vel")]
+    pub cmd_vel: String,
+    /// The base's odometry topic.
+    #[arg(long, default_value = "odom")]
+    pub odom: String,
+    /// The odometry rate (Hz).
+    #[arg(long, default_value_t = 50.0)]
+    pub odom_rate_hz: f64,
+    /// The camera's image topic.
+    #[arg(long, default_value = "camera/image_raw")]
+    pub camera_topic: String,
+    /// Stop after this many seconds (default: run until killed).
+    #[arg(long)]
+    pub seconds: Option<f64>,
 }
 
 /// `hvs emulate base`.
@@ -226,8 +268,8 @@ pub struct RobotArgs {
     #[arg(long)]
     pub dry_run: bool,
     /// The servo law [default: the config's].
-    #[arg(long, value_enum)]
-    pub method: Option<LawName>,
+    #[arg(long, value_parser = law_parser())]
+    pub method: Option<Law>,
     /// Output directory for run.csv, summary.json and the figures [default: out/robot].
     #[arg(long, value_name = "DIR")]
     pub out: Option<PathBuf>,
@@ -348,8 +390,8 @@ pub struct RunArgs {
     #[arg(long, default_value_t = 1, requires = "episode")]
     pub seed: u64,
     /// The servo law.
-    #[arg(long, value_enum, default_value_t = LawName::Hvs)]
-    pub method: LawName,
+    #[arg(long, default_value = "hvs", value_parser = law_parser())]
+    pub method: Law,
     /// Output directory for run.csv, summary.json and the figures [default: out/METHOD].
     #[arg(long, value_name = "DIR")]
     pub out: Option<PathBuf>,
@@ -386,15 +428,10 @@ pub struct CompareArgs {
     pub force: bool,
 }
 
-/// The servo laws by name.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
-pub enum LawName {
-    /// Image-based.
-    Ibvs,
-    /// Position-based.
-    Pbvs,
-    /// Hybrid (Eq. 33).
-    Hvs,
+/// The servo laws by name (`hvs_control::law::Law`): hvs, ibvs or pbvs.
+fn law_parser() -> impl clap::builder::TypedValueParser<Value = Law> {
+    use clap::builder::TypedValueParser as _;
+    clap::builder::PossibleValuesParser::new(Law::NAMES).try_map(|s| s.parse::<Law>())
 }
 
 /// The interaction matrix the image part inverts.
@@ -412,8 +449,8 @@ pub enum InteractionName {
 #[derive(Debug, Args)]
 pub struct ServoCameraArgs {
     /// The law.
-    #[arg(long, value_enum)]
-    pub law: LawName,
+    #[arg(long, value_parser = law_parser())]
+    pub law: Law,
     /// Start pose camera_from_object: TX,TY,TZ,TUX,TUY,TUZ (m, rad; θu as ViSP's vpPoseVector).
     #[arg(long, value_name = "TX,TY,TZ,TUX,TUY,TUZ", allow_hyphen_values = true, value_parser = parse_list)]
     pub start: NumberList,

@@ -5,20 +5,23 @@ use std::io::Write;
 use std::path::PathBuf;
 
 use anyhow::Context;
-use hvs_sim::{EpisodeOptions, EpisodeResult, Method, Table1};
+use hvs_control::law::Law;
+use hvs_runtime::{EpisodeOptions, EpisodeResult, Table1};
 use indicatif::MultiProgress;
 use serde_json::{Value, json};
 
 use crate::Outcome;
 use crate::cli::CompareArgs;
+use crate::output::{RUN_FILES, RunFiles, prepare_dir, succeeded};
 use crate::plots;
-use crate::run::{RUN_FILES, prepare_dir, progress_bar, run_episode, succeeded, write_outputs};
+use crate::recorders::{Progress, progress_bar};
+use crate::run::{periods, run_episode};
 use crate::snapshot::load_scenario;
 
 /// The files `hvs compare` writes beside the per-method directories.
 pub const COMPARE_FILES: [&str; 3] = ["comparison.json", "fig4_paths.png", "fig6_distance.png"];
 
-/// The paper's Table 1 (Li & Xiong 2020), in [`Method::ALL`] order: IBVS, PBVS, HVS.
+/// The paper's Table 1 (Li & Xiong 2020), in [`Law::ALL`] order: IBVS, PBVS, HVS.
 pub const PAPER_TABLE1: [Table1; 3] = [
     Table1 {
         base_displacement_m: 1.8348,
@@ -74,7 +77,7 @@ fn method_json(r: &EpisodeResult) -> Value {
 pub fn comparison_json(results: &[EpisodeResult]) -> Value {
     let methods: serde_json::Map<String, Value> = results
         .iter()
-        .map(|r| (r.method.name().to_owned(), method_json(r)))
+        .map(|r| (r.law.name().to_owned(), method_json(r)))
         .collect();
     json!({ "methods": methods })
 }
@@ -120,7 +123,7 @@ pub fn table(results: &[EpisodeResult]) -> String {
     for r in results {
         s.push_str(&format!(
             "{:>9} {:>7}",
-            r.method.name().to_uppercase(),
+            r.law.name().to_uppercase(),
             "paper"
         ));
     }
@@ -128,9 +131,9 @@ pub fn table(results: &[EpisodeResult]) -> String {
     for (name, pick, digits) in rows {
         s.push_str(&format!("{name:<34}"));
         for r in results {
-            let paper = Method::ALL
+            let paper = Law::ALL
                 .iter()
-                .position(|&m| m == r.method)
+                .position(|&m| m == r.law)
                 .and_then(|i| pick(&PAPER_TABLE1[i]));
             let cell = |v: Option<f64>| v.map_or("-".to_owned(), |v| format!("{v:.digits$}"));
             s.push_str(&format!(
@@ -162,7 +165,7 @@ pub fn run(args: &CompareArgs, out: &mut dyn Write) -> anyhow::Result<Outcome> {
         .clone()
         .unwrap_or_else(|| PathBuf::from("out").join("compare"));
     prepare_dir(&dir, &COMPARE_FILES, args.force)?;
-    for m in Method::ALL {
+    for m in Law::ALL {
         prepare_dir(&dir.join(m.name()), &RUN_FILES, args.force)?;
     }
     if !args.json {
@@ -175,12 +178,18 @@ pub fn run(args: &CompareArgs, out: &mut dyn Write) -> anyhow::Result<Outcome> {
     }
     let bars = MultiProgress::new();
     let results: Vec<EpisodeResult> = std::thread::scope(|scope| {
-        let handles: Vec<_> = Method::ALL
+        let handles: Vec<_> = Law::ALL
             .iter()
             .map(|&m| {
-                let bar = bars.add(progress_bar(&scenario, m.name()));
-                let scenario = &scenario;
-                scope.spawn(move || run_episode(scenario, EpisodeOptions::new(m), &bar, None))
+                let bar = bars.add(progress_bar(periods(&scenario), m.name()));
+                let (scenario, dir) = (&scenario, &dir);
+                scope.spawn(move || {
+                    let options = EpisodeOptions::new(m);
+                    let mut progress = Progress::new(bar, m.name(), true);
+                    let mut files = RunFiles::new(&dir.join(m.name()), scenario, options);
+                    run_episode(scenario, options, None, &mut [&mut progress, &mut files])
+                        .map(|(r, _)| r)
+                })
             })
             .collect();
         handles
@@ -191,14 +200,6 @@ pub fn run(args: &CompareArgs, out: &mut dyn Write) -> anyhow::Result<Outcome> {
             })
             .collect::<anyhow::Result<Vec<_>>>()
     })?;
-    for r in &results {
-        write_outputs(
-            &dir.join(r.method.name()),
-            &scenario,
-            r,
-            EpisodeOptions::new(r.method),
-        )?;
-    }
     let json = comparison_json(&results);
     let path = dir.join("comparison.json");
     std::fs::write(&path, format!("{}\n", serde_json::to_string_pretty(&json)?))
@@ -215,7 +216,7 @@ pub fn run(args: &CompareArgs, out: &mut dyn Write) -> anyhow::Result<Outcome> {
     let failed: Vec<&str> = results
         .iter()
         .filter(|r| !succeeded(r))
-        .map(|r| r.method.name())
+        .map(|r| r.law.name())
         .collect();
     if failed.is_empty() {
         Ok(Outcome::Success)

@@ -13,8 +13,10 @@ pub mod detect;
 pub mod emulate;
 pub mod frames;
 pub mod inspect;
+pub mod output;
 pub mod plots;
 pub mod record;
+pub mod recorders;
 pub mod replay;
 pub mod robot;
 #[cfg(feature = "rerun")]
@@ -68,6 +70,9 @@ pub fn run(cli: &cli::Cli, out: &mut dyn Write) -> anyhow::Result<Outcome> {
         cli::Command::Emulate(cli::EmulateCommand::Base(args)) => {
             done(emulate::run_base(args, out))
         }
+        cli::Command::Emulate(cli::EmulateCommand::Robot(args)) => {
+            done(emulate::run_robot(args, out))
+        }
         cli::Command::Camera(cli::CameraCommand::Record(args)) => done(record::run(args, out)),
         cli::Command::Robot(args) => robot::run(args, out),
         cli::Command::Calibrate(cli::CalibrateCommand::Collect(args)) => match &args.config {
@@ -84,7 +89,7 @@ pub fn run(cli: &cli::Cli, out: &mut dyn Write) -> anyhow::Result<Outcome> {
                 done(robot::collect(
                     &loaded,
                     &options,
-                    robot::interrupt_flag()?,
+                    hvs_runtime::interrupt_flag()?,
                     out,
                 ))
             }

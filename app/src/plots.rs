@@ -6,7 +6,8 @@ use std::path::Path;
 use std::sync::Once;
 
 use anyhow::{Context, anyhow};
-use hvs_sim::{EpisodeResult, Scenario};
+use hvs_runtime::EpisodeResult;
+use hvs_sim::Scenario;
 use plotters::coord::Shift;
 use plotters::coord::types::RangedCoordf64;
 use plotters::prelude::*;
@@ -25,11 +26,11 @@ pub(crate) const PALETTE: [RGBColor; 8] = [
 ];
 
 /// The paper's colours for the methods (Fig. 4: IBVS blue, PBVS green, HVS red).
-pub(crate) fn method_color(m: hvs_sim::Method) -> RGBColor {
+pub(crate) fn method_color(m: hvs_control::law::Law) -> RGBColor {
     match m {
-        hvs_sim::Method::Ibvs => PALETTE[0],
-        hvs_sim::Method::Pbvs => PALETTE[2],
-        hvs_sim::Method::Hvs => PALETTE[3],
+        hvs_control::law::Law::Ibvs => PALETTE[0],
+        hvs_control::law::Law::Pbvs => PALETTE[2],
+        hvs_control::law::Law::Hvs => PALETTE[3],
     }
 }
 
@@ -276,7 +277,7 @@ pub fn paths(path: &Path, scenario: &Scenario, episodes: &[&EpisodeResult]) -> a
         (cx - half, cx + half, cy - half, cy + half)
     };
     save_png(path, (900, 900), |root| {
-        let names: Vec<&str> = episodes.iter().map(|e| e.method.name()).collect();
+        let names: Vec<&str> = episodes.iter().map(|e| e.law.name()).collect();
         let title = format!(
             "Fig. 4: base and gripper paths from above ({})",
             names.join(", ")
@@ -289,7 +290,7 @@ pub fn paths(path: &Path, scenario: &Scenario, episodes: &[&EpisodeResult]) -> a
         )?;
         draw_scene(&mut chart, scenario)?;
         for e in episodes {
-            let color = method_color(e.method);
+            let color = method_color(e.law);
             let servo = e.servo_samples();
             let base: Vec<(f64, f64)> = servo.iter().map(|s| (s.base.x, s.base.y)).collect();
             let gripper: Vec<(f64, f64)> = servo
@@ -300,14 +301,14 @@ pub fn paths(path: &Path, scenario: &Scenario, episodes: &[&EpisodeResult]) -> a
             chart
                 .draw_series(LineSeries::new(base.clone(), style))
                 .map_err(plot_err)?
-                .label(format!("{} base", e.method))
+                .label(format!("{} base", e.law))
                 .legend(move |(x, y)| {
                     PathElement::new(vec![(x, y), (x + 20, y)], color.stroke_width(3))
                 });
             chart
                 .draw_series(DashedLineSeries::new(gripper.clone(), 8, 5, style))
                 .map_err(plot_err)?
-                .label(format!("{} gripper", e.method))
+                .label(format!("{} gripper", e.law))
                 .legend(move |(x, y)| {
                     PathElement::new(vec![(x, y), (x + 8, y)], color.stroke_width(3))
                 });
@@ -345,7 +346,7 @@ pub fn velocities(path: &Path, e: &EpisodeResult) -> anyhow::Result<()> {
             .collect();
         line_chart(
             &top,
-            &format!("Fig. 5: arm joint rates ({})", e.method),
+            &format!("Fig. 5: arm joint rates ({})", e.law),
             "time (s)",
             "joint rate (rad/s)",
             &joints,
@@ -364,7 +365,7 @@ pub fn velocities(path: &Path, e: &EpisodeResult) -> anyhow::Result<()> {
         ];
         line_chart(
             &bottom,
-            &format!("Fig. 5: base commands ({})", e.method),
+            &format!("Fig. 5: base commands ({})", e.law),
             "time (s)",
             "ω (rad/s), v (m/s)",
             &base,
@@ -390,8 +391,8 @@ pub fn distance(path: &Path, episodes: &[&EpisodeResult]) -> anyhow::Result<()> 
             .iter()
             .map(|e| {
                 Series::new(
-                    format!("{} (ground truth)", e.method),
-                    method_color(e.method),
+                    format!("{} (ground truth)", e.law),
+                    method_color(e.law),
                     e.servo_samples()
                         .iter()
                         .map(|s| (s.t, s.true_distance))
@@ -410,7 +411,7 @@ pub fn image_features(
     (width, height): (u32, u32),
 ) -> anyhow::Result<()> {
     save_png(path, (1100, 700), |root| {
-        let title = format!("Fig. 7: marker points in the image ({})", e.method);
+        let title = format!("Fig. 7: marker points in the image ({})", e.law);
         let mut chart = chart(
             root,
             &title,
@@ -464,7 +465,7 @@ pub fn kalman(path: &Path, e: &EpisodeResult) -> anyhow::Result<()> {
         let panels = root.split_evenly((3, 1));
         for (axis, area) in panels.iter().enumerate() {
             let name = ["x", "y", "z"][axis];
-            let error = |pick: fn(&hvs_sim::Sample) -> Option<nalgebra::Isometry3<f64>>| {
+            let error = |pick: fn(&hvs_runtime::Sample) -> Option<nalgebra::Isometry3<f64>>| {
                 e.samples
                     .iter()
                     .map(|s| {
@@ -478,7 +479,7 @@ pub fn kalman(path: &Path, e: &EpisodeResult) -> anyhow::Result<()> {
             let title = if axis == 0 {
                 format!(
                     "Fig. 8: gripper position error ({}): jitter raw {:.2} mm, filtered {:.2} mm",
-                    e.method,
+                    e.law,
                     stats.raw_jitter_m * 1e3,
                     stats.filtered_jitter_m * 1e3
                 )

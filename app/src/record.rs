@@ -62,7 +62,7 @@ pub fn run(args: &CameraRecordArgs, out: &mut dyn Write) -> anyhow::Result<()> {
         out_width,
         height,
     )?;
-    let interrupt = crate::robot::interrupt_flag()?;
+    let interrupt = hvs_runtime::interrupt_flag()?;
     let clock = Instant::now();
     let mut camera = V4l2Camera::open(&config, size_only, clock)?;
     let mut writer = FrameWriter::create(&args.frames, args.force)?;

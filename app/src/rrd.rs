@@ -28,8 +28,9 @@ use std::path::{Path, PathBuf};
 
 use anyhow::Context;
 use hvs_control::vision::MarkerModel;
+use hvs_runtime::{PeriodView, RecordError, Recorder, RunEnd, RunStart, Sample};
+use hvs_sim::SimWorld;
 use hvs_sim::render::{BodyMesh, SceneGeometry};
-use hvs_sim::{Episode, EpisodeResult, Sample, SimCamera, SimWorld};
 use nalgebra::{Isometry3, Vector2};
 use re_sdk::log::ChunkBatcherConfig;
 use re_sdk::{RecordingStream, RecordingStreamBuilder};
@@ -41,7 +42,6 @@ use re_sdk_types::components::{MediaType, TextLogLevel};
 use re_sdk_types::datatypes::Quaternion;
 
 use crate::frames::check_new_file;
-use crate::run::EpisodeObserver;
 
 /// The recording's timeline: the simulator's clock (s).
 pub const TIMELINE: &str = "sim_time";
@@ -122,6 +122,14 @@ pub struct RrdRecorder {
     frames: usize,
     periods: usize,
     jpeg: Vec<u8>,
+    /// A robot run's recording: its end is the stop (at its time), not the episode's outcome.
+    robot: Option<RobotEnd>,
+}
+
+/// How a robot run's recording ends.
+#[derive(Debug, Clone, Copy)]
+struct RobotEnd {
+    dry_run: bool,
 }
 
 impl std::fmt::Debug for RrdRecorder {
@@ -179,7 +187,7 @@ fn batcher() -> ChunkBatcherConfig {
 
 impl RrdRecorder {
     /// Starts a recording in `path` (an existing file is refused unless `force`), titled
-    /// `title` in the viewer; [`EpisodeObserver::start`] then logs what does not change.
+    /// `title` in the viewer; [`Recorder::start`] then logs what does not change.
     pub fn create(path: &Path, force: bool, title: &str) -> anyhow::Result<Self> {
         check_new_file(path, force)?;
         if path.is_dir() {
@@ -204,7 +212,16 @@ impl RrdRecorder {
             frames: 0,
             periods: 0,
             jpeg: Vec::new(),
+            robot: None,
         })
+    }
+
+    /// A robot run's recording (`hvs robot --rrd`): it ends with the run's stop, at its time;
+    /// a dry run is fine when it ended without a fault.
+    #[must_use]
+    pub fn for_robot(mut self, dry_run: bool) -> Self {
+        self.robot = Some(RobotEnd { dry_run });
+        self
     }
 
     /// The shapes, the fixed bodies' poses, the pinhole, the series' names.
@@ -337,19 +354,6 @@ impl RrdRecorder {
             .map_err(|e| rerun_error(&self.path, e))
     }
 
-    /// Records the episode's newest control period (its sample, at the period's start) and the
-    /// camera's newest frame (at its exposure time) if not recorded yet.
-    pub fn record_period(&mut self, episode: &Episode) -> anyhow::Result<()> {
-        let samples = episode.samples();
-        if samples.len() > self.periods {
-            for s in &samples[self.periods..] {
-                self.log_sample(s).map_err(|e| rerun_error(&self.path, e))?;
-            }
-            self.periods = samples.len();
-        }
-        self.record_frame(episode.camera())
-    }
-
     /// Records one control period's sample, at the period's start (`hvs robot`'s periods).
     pub fn record_sample(&mut self, sample: &Sample) -> anyhow::Result<()> {
         self.log_sample(sample)
@@ -420,15 +424,6 @@ impl RrdRecorder {
         Ok(())
     }
 
-    /// Records the camera's newest colour frame if it is new (needs
-    /// [`SimCamera::keep_colour`]).
-    pub fn record_frame(&mut self, camera: &SimCamera) -> anyhow::Result<()> {
-        let (Some(rgb), Some(stamp)) = (camera.last_rgb(), camera.last_rgb_stamp()) else {
-            return Ok(());
-        };
-        self.record_rgb(rgb, stamp)
-    }
-
     /// Records a colour frame exposed at `stamp` (s) unless one with that stamp was.
     pub fn record_rgb(&mut self, rgb: &image::RgbImage, stamp: f64) -> anyhow::Result<()> {
         self.record_image(rgb, stamp)
@@ -465,26 +460,10 @@ impl RrdRecorder {
         Ok(())
     }
 
-    /// Records the outcome (after the final state, [`RrdRecorder::record_world`]) and closes the
-    /// file.
-    pub fn finish(self, result: &EpisodeResult) -> anyhow::Result<RrdSummary> {
-        let (text, ok) = match (crate::run::succeeded(result), &result.failure) {
-            (true, _) => ("success: grasp pose reached, bottle held".to_owned(), true),
-            (false, Some(why)) => (format!("failed: {why}"), false),
-            (false, None) => (format!("failed: {}", result.outcome().name()), false),
-        };
-        self.finish_with(&text, ok, None)
-    }
-
-    /// Records `outcome` in `phase` (a warning unless `ok`; at `t_s` if given, else at the last
-    /// time recorded) and closes the file.
-    pub fn finish_with(
-        self,
-        outcome: &str,
-        ok: bool,
-        t_s: Option<f64>,
-    ) -> anyhow::Result<RrdSummary> {
-        if let Some(t) = t_s {
+    /// Records `outcome` in `phase` (a warning unless `ok`; at `t_secs` if given, else at the
+    /// last time recorded).
+    fn record_outcome(&self, outcome: &str, ok: bool, t_secs: Option<f64>) -> anyhow::Result<()> {
+        if let Some(t) = t_secs {
             self.set_time(t);
         }
         let level = if ok {
@@ -494,7 +473,11 @@ impl RrdRecorder {
         };
         self.rec
             .log("phase", &TextLog::new(outcome).with_level(level))
-            .map_err(|e| rerun_error(&self.path, e))?;
+            .map_err(|e| rerun_error(&self.path, e))
+    }
+
+    /// Closes the file (after [`Recorder::finish`]) and says what it holds.
+    pub fn close(self) -> anyhow::Result<RrdSummary> {
         self.rec
             .flush_blocking()
             .map_err(|e| rerun_error(&self.path, e))?;
@@ -519,20 +502,69 @@ impl RrdRecorder {
     }
 }
 
-impl EpisodeObserver for RrdRecorder {
+/// The simulated world a recorder is shown, when it is one.
+fn world_of(scene: Option<&dyn std::any::Any>) -> Option<&SimWorld> {
+    scene.and_then(|s| s.downcast_ref::<SimWorld>())
+}
+
+impl Recorder for RrdRecorder {
     fn wants_colour(&self) -> bool {
         true
     }
 
-    fn start(&mut self, episode: &Episode) -> anyhow::Result<()> {
-        RrdRecorder::start(self, episode.world())
+    fn start(&mut self, start: &RunStart<'_>) -> Result<(), RecordError> {
+        if let Some(world) = world_of(start.scene) {
+            RrdRecorder::start(self, world)?;
+        }
+        Ok(())
     }
 
-    fn world(&mut self, episode: &Episode) -> anyhow::Result<()> {
-        self.record_world(episode.world())
+    fn frame(
+        &mut self,
+        _index: usize,
+        frame: &hvs_control::robot::Frame,
+    ) -> Result<(), RecordError> {
+        match &frame.colour {
+            Some(rgb) => self.record_rgb(rgb, frame.stamp_secs)?,
+            None => self.record_grey(&frame.image, frame.stamp_secs)?,
+        }
+        Ok(())
     }
 
-    fn period(&mut self, episode: &Episode) -> anyhow::Result<()> {
-        self.record_period(episode)
+    fn period(&mut self, view: &PeriodView<'_>) -> Result<(), RecordError> {
+        if let Some(world) = world_of(view.scene) {
+            self.record_world(world)?;
+        }
+        self.record_sample(view.sample)?;
+        Ok(())
+    }
+
+    fn finish(&mut self, end: &RunEnd<'_>) -> Result<(), RecordError> {
+        // An episode's world at its end; a robot run's recording ends with its last period's.
+        if let (None, Some(world)) = (self.robot, world_of(end.scene)) {
+            self.record_world(world)?;
+        }
+        let result = end.result;
+        match self.robot {
+            Some(robot) => {
+                let stop = &result.stop;
+                let ok = if robot.dry_run {
+                    stop.kind.is_clean()
+                } else {
+                    crate::output::robot_succeeded(result)
+                };
+                let text = format!("stopped at {:.2} s: {}", stop.t_secs, stop.reason);
+                self.record_outcome(&text, ok, Some(stop.t_secs))?;
+            }
+            None => {
+                let (text, ok) = match (crate::output::succeeded(result), &result.failure) {
+                    (true, _) => ("success: grasp pose reached, bottle held".to_owned(), true),
+                    (false, Some(why)) => (format!("failed: {why}"), false),
+                    (false, None) => (format!("failed: {}", result.outcome().name()), false),
+                };
+                self.record_outcome(&text, ok, None)?;
+            }
+        }
+        Ok(())
     }
 }

@@ -3,15 +3,17 @@
 use std::io::Write;
 
 use anyhow::bail;
-use hvs_control::free_camera::{CameraLaw, FreeCameraServo};
+use hvs_control::free_camera::FreeCameraServo;
 use hvs_control::gain::{AdaptiveGain, Gain};
 use hvs_control::ibvs::Ibvs;
 use hvs_control::interaction::InteractionMatrixMode;
+use hvs_control::law::ServoLaw;
 use hvs_control::pbvs::Pbvs;
 use nalgebra::{Isometry3, Translation3, UnitQuaternion, Vector3};
 use serde_json::json;
 
-use crate::cli::{InteractionName, LawName, NumberList, ServoCameraArgs};
+use crate::cli::{InteractionName, NumberList, ServoCameraArgs};
+use hvs_control::law::Law;
 
 fn pose(name: &str, v: &NumberList) -> anyhow::Result<Isometry3<f64>> {
     let &[tx, ty, tz, ux, uy, uz] = v.0.as_slice() else {
@@ -79,9 +81,9 @@ pub fn run(args: &ServoCameraArgs, out: &mut dyn Write) -> anyhow::Result<()> {
         ..Pbvs::default()
     };
     let law = match args.law {
-        LawName::Ibvs => CameraLaw::Ibvs(ibvs),
-        LawName::Pbvs => CameraLaw::Pbvs(pbvs),
-        LawName::Hvs => CameraLaw::Hybrid { pbvs, ibvs },
+        Law::Ibvs => ServoLaw::Ibvs(ibvs),
+        Law::Pbvs => ServoLaw::Pbvs(pbvs),
+        Law::Hvs => ServoLaw::Hybrid { pbvs, ibvs },
     };
     let servo = FreeCameraServo {
         law,

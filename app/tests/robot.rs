@@ -14,8 +14,9 @@ use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::{Arc, Mutex, MutexGuard};
 use std::time::{Duration, Instant};
 
-use hvs::emulate::{SimArm, SimBase};
+use hvs::emulate::{RobotEmulator, RobotEmulatorConfig, SimArm, SimBase};
 use hvs::robot::{RobotRun, RobotSession, SessionOptions, StopKind, config};
+use hvs_control::law::Law;
 use hvs_hardware::emulator::{ArmReading, EmulatedArm, EmulatorConfig, EmulatorEvent, UrEmulator};
 use hvs_hardware::ros2::msg::{Image, ImageData, Twist};
 use hvs_hardware::ros2::{
@@ -24,7 +25,8 @@ use hvs_hardware::ros2::{
 };
 use hvs_hardware::rtde::ControllerVersion;
 use hvs_hardware::ur::{MODE_REGISTER, MODE_SPEEDJ, MODE_STOP, SafetyMode};
-use hvs_sim::{Method, Scenario};
+use hvs_runtime::{PeriodView, RecordError, Recorder};
+use hvs_sim::Scenario;
 
 /// One control period of the paper's loop: the goal for every fault-to-zero time.
 const PERIOD: Duration = Duration::from_millis(100);
@@ -99,11 +101,10 @@ fn connect(path: &Path, dry_run: bool, duration_s: Option<f64>) -> (RobotSession
     let loaded = config::load(path, None).unwrap();
     let flag = Arc::new(AtomicBool::new(false));
     let options = SessionOptions {
-        method: Method::Hvs,
+        law: Law::Hvs,
         dry_run,
         speed_scale: 1.0,
-        duration_s,
-        keep_colour: false,
+        duration_secs: duration_s,
     };
     (
         RobotSession::connect(&loaded, options, flag.clone()).unwrap(),
@@ -132,7 +133,7 @@ fn assert_servoing<'s>(
             let run = running.join().unwrap();
             format!(
                 "the run stopped at {:.3} s: {:?}: {}",
-                run.stop.t_s, run.stop.kind, run.stop.reason
+                run.stop.t_secs, run.stop.kind, run.stop.reason
             )
         }
         None => "the run goes on".into(),
@@ -154,7 +155,7 @@ fn run_with_fault(
     inject: impl FnOnce(),
 ) -> (RobotRun, Duration) {
     std::thread::scope(|s| {
-        let running = s.spawn(move || session.run(&mut |_| {}));
+        let running = s.spawn(move || session.run(&mut []));
         std::thread::sleep(after);
         let running = assert_servoing(emulator, running, "before the fault");
         let injected = Instant::now();
@@ -176,7 +177,7 @@ fn report(case: &str, run: &RobotRun, fault_to_zero: Duration) {
         "{case}: stopped {:?} at {:.3} s: {}; fault to zero command {:.1} ms (detection to \
          zero {:.3} ms inside the loop)",
         run.stop.kind,
-        run.stop.t_s,
+        run.stop.t_secs,
         run.stop.reason,
         fault_to_zero.as_secs_f64() * 1e3,
         run.stop.detect_to_zero_ms
@@ -193,7 +194,7 @@ fn the_hil_episode_grasps_with_every_arm_command_over_rtde() {
     let dir = temp("hil");
     let emulator = emulator_with(&paper(), None);
     let (session, _) = connect(&robot_toml(&dir, &emulator, ""), false, None);
-    let run = session.run(&mut |_| {});
+    let run = session.run(&mut []);
     let r = &run.result;
     let summary = hvs::robot::robot_summary(&run);
     println!("HIL: {}", serde_json::to_string_pretty(&summary).unwrap());
@@ -220,9 +221,9 @@ fn the_hil_episode_grasps_with_every_arm_command_over_rtde() {
     // the UR's).
     let q = emulator.arm_reading().q;
     let moved = (0..6)
-        .map(|j| (q[j] - run.start_q[j]).abs())
+        .map(|j| (q[j] - run.info.start_q[j]).abs())
         .fold(0.0, f64::max);
-    assert!(moved > 0.3, "joints {q:?} from {:?}", run.start_q);
+    assert!(moved > 0.3, "joints {q:?} from {:?}", run.info.start_q);
     assert!(
         run.tracking.mirror_error_max < 0.02,
         "the local arm mirrors the UR's: {:?}",
@@ -294,7 +295,7 @@ fn a_lost_connection_zeroes_the_base_and_the_watchdog_stops_the_arm() {
     let emulator = emulator_with(&paper(), None);
     let (session, _) = connect(&robot_toml(&dir, &emulator, ""), false, None);
     let (run, fired) = std::thread::scope(|s| {
-        let running = s.spawn(move || session.run(&mut |_| {}));
+        let running = s.spawn(move || session.run(&mut []));
         std::thread::sleep(Duration::from_secs(2));
         assert_eq!(mode(&emulator), Some(MODE_SPEEDJ));
         let dropped = Instant::now();
@@ -338,15 +339,19 @@ fn a_stale_frame_zeroes_the_command_in_the_period_it_is_seen() {
     let emulator = emulator_with(&paper(), None);
     let path = robot_toml(&dir, &emulator, "[scene]\nscenario = \"scene.toml\"\n");
     let (session, _) = connect(&path, false, None);
-    let run = session.run(&mut |_| {});
+    let run = session.run(&mut []);
     println!(
         "stale frame: stopped {:?} at {:.3} s: {}; zero {:.3} ms after",
-        run.stop.kind, run.stop.t_s, run.stop.reason, run.stop.detect_to_zero_ms
+        run.stop.kind, run.stop.t_secs, run.stop.reason, run.stop.detect_to_zero_ms
     );
     assert_eq!(run.stop.kind, StopKind::StaleFrame, "{}", run.stop.reason);
     // The last frame is exposed at 1.9 s; it is older than two periods from 2.1 s on, seen at
     // the next period's start.
-    assert!((2.1..2.25).contains(&run.stop.t_s), "{}", run.stop.t_s);
+    assert!(
+        (2.1..2.25).contains(&run.stop.t_secs),
+        "{}",
+        run.stop.t_secs
+    );
     assert!(run.stop.detect_to_zero_ms < PERIOD.as_secs_f64() * 1e3);
     assert_eq!(mode(&emulator), Some(MODE_STOP));
     emulator.shutdown();
@@ -368,7 +373,7 @@ fn a_joint_about_to_cross_its_limit_is_stopped_before_it() {
     let (session, _) = connect(&robot_toml(&dir, &emulator, &limits), false, None);
     let highest = Mutex::new(f64::MIN);
     let run = std::thread::scope(|s| {
-        let running = s.spawn(move || session.run(&mut |_| {}));
+        let running = s.spawn(move || session.run(&mut []));
         while !running.is_finished() {
             let q = emulator.arm_reading().q[4];
             let mut h = highest.lock().unwrap();
@@ -390,11 +395,11 @@ fn a_joint_about_to_cross_its_limit_is_stopped_before_it() {
     println!(
         "joint limit: stopped {:?} at {:.3} s: {}; zero {:.3} ms after; joint 5 reached \
          {highest:.4} rad, limit {limit:.4} rad",
-        run.stop.kind, run.stop.t_s, run.stop.reason, run.stop.detect_to_zero_ms
+        run.stop.kind, run.stop.t_secs, run.stop.reason, run.stop.detect_to_zero_ms
     );
     assert_eq!(run.stop.kind, StopKind::JointLimit, "{}", run.stop.reason);
     assert!(
-        run.stop.reason.starts_with("joint 5 "),
+        run.stop.reason.starts_with("joint-limit guard: joint 5 "),
         "{}",
         run.stop.reason
     );
@@ -438,10 +443,10 @@ fn a_non_finite_joint_reading_zeroes_the_command_within_a_period() {
     };
     let emulator = emulator_with(&paper(), Some(Box::new(arm)));
     let (session, _) = connect(&robot_toml(&dir, &emulator, ""), false, None);
-    let run = session.run(&mut |_| {});
+    let run = session.run(&mut []);
     println!(
         "non-finite: stopped {:?} at {:.3} s: {}; zero {:.3} ms after",
-        run.stop.kind, run.stop.t_s, run.stop.reason, run.stop.detect_to_zero_ms
+        run.stop.kind, run.stop.t_secs, run.stop.reason, run.stop.detect_to_zero_ms
     );
     assert_eq!(run.stop.kind, StopKind::NonFinite, "{}", run.stop.reason);
     assert!(run.stop.reason.contains("joint 3"), "{}", run.stop.reason);
@@ -450,25 +455,39 @@ fn a_non_finite_joint_reading_zeroes_the_command_within_a_period() {
     emulator.shutdown();
 }
 
+/// A recorder that panics at period `index` (inside the loop: a panic of the loop).
+struct PanicAt {
+    index: usize,
+    at: Option<Instant>,
+}
+
+impl Recorder for PanicAt {
+    fn period(&mut self, view: &PeriodView<'_>) -> Result<(), RecordError> {
+        if view.index == self.index {
+            self.at = Some(Instant::now());
+            panic!("a test's injected panic");
+        }
+        Ok(())
+    }
+}
+
 #[test]
 fn a_panic_in_the_loop_zeroes_the_command_within_a_period() {
     let _serial = serial();
     let dir = temp("panic");
     let emulator = emulator_with(&paper(), None);
     let (session, _) = connect(&robot_toml(&dir, &emulator, ""), false, None);
-    let panicked_at = Mutex::new(None);
-    let run = session.run(&mut |view| {
-        if view.index == 20 {
-            *panicked_at.lock().unwrap() = Some(Instant::now());
-            panic!("a test's injected panic");
-        }
-    });
-    let at = panicked_at.lock().unwrap().unwrap();
+    let mut panics = PanicAt {
+        index: 20,
+        at: None,
+    };
+    let run = session.run(&mut [&mut panics]);
+    let at = panics.at.unwrap();
     let took = run.stop.zeroed_at.unwrap() - at;
     println!(
         "panic: stopped {:?} at {:.3} s: {}; panic to zero command {:.3} ms",
         run.stop.kind,
-        run.stop.t_s,
+        run.stop.t_secs,
         run.stop.reason,
         took.as_secs_f64() * 1e3
     );
@@ -502,17 +521,20 @@ fn a_dry_run_reads_and_logs_but_sends_nothing() {
     let emulator = emulator_with(&paper(), None);
     let before = emulator.arm_reading();
     let (session, _) = connect(&robot_toml(&dir, &emulator, ""), true, Some(2.0));
-    let run = session.run(&mut |_| {});
+    let run = session.run(&mut []);
     let after = emulator.arm_reading();
     assert_eq!(run.stop.kind, StopKind::Duration, "{}", run.stop.reason);
-    assert!(run.dry_run);
+    assert!(run.info.dry_run);
     // Would-be commands are logged (the marker is in view: the law asks for motion), none sent.
     assert_eq!(run.periods.len(), 20);
     assert!(run.periods.iter().all(|p| p.sequence.is_none()));
     let moving = run
         .periods
         .iter()
-        .filter(|p| p.qd.is_some_and(|q| q.iter().any(|v| v.abs() > 1e-3)))
+        .filter(|p| {
+            p.qd.as_ref()
+                .is_some_and(|q| q.iter().any(|v| v.abs() > 1e-3))
+        })
         .count();
     assert!(moving >= 15, "{moving} periods with a would-be motion");
     // No program reached the controller, and the arm did not move.
@@ -805,7 +827,7 @@ fn the_hil_episode_grasps_with_the_base_over_ros2() {
     let (_node, base) = base_emulator(61, &paper());
     let path = robot_toml(&dir, &emulator, &ros2_base(61));
     let (session, _) = connect(&path, false, None);
-    let run = session.run(&mut |_| {});
+    let run = session.run(&mut []);
     let r = &run.result;
     let twists = base.twists();
     let moving = twists.iter().filter(|t| !t.is_zero()).count();
@@ -917,7 +939,7 @@ fn a_dead_ros2_base_stops_the_robot_with_a_zero_twist() {
         None,
     );
     let (run, killed) = std::thread::scope(|s| {
-        let running = s.spawn(move || session.run(&mut |_| {}));
+        let running = s.spawn(move || session.run(&mut []));
         std::thread::sleep(Duration::from_secs(3));
         let running = assert_servoing(&emulator, running, "before the fault");
         let moving = twists
@@ -937,7 +959,7 @@ fn a_dead_ros2_base_stops_the_robot_with_a_zero_twist() {
         "dead ROS 2 base: stopped {:?} at {:.3} s: {}; kill to zero commands {:.1} ms \
          (detection to zero {:.3} ms)",
         run.stop.kind,
-        run.stop.t_s,
+        run.stop.t_secs,
         run.stop.reason,
         (zeroed - killed).as_secs_f64() * 1e3,
         run.stop.detect_to_zero_ms
@@ -971,16 +993,35 @@ fn a_dead_ros2_base_stops_the_robot_with_a_zero_twist() {
     emulator.shutdown();
 }
 
+/// The whole simulated robot (`hvs emulate robot --sim`, here in this process): the UR on free
+/// loopback ports; the base (`cmd_vel`, `odom`) and the camera (`camera/image_raw`, the
+/// world's renders as mono8) over ROS 2 on `domain`, loopback only.
+fn robot_emulator(domain: u16, scenario: &Scenario) -> RobotEmulator {
+    let config = RobotEmulatorConfig {
+        ur: EmulatorConfig::e_series().on_free_ports(),
+        node: NodeConfig::loopback().with_domain(domain),
+        ..RobotEmulatorConfig::default()
+    };
+    RobotEmulator::start(scenario, &config).unwrap()
+}
+
+/// robot.toml lines for [`robot_emulator`]'s camera on `domain`.
+fn ros2_camera(domain: u16) -> String {
+    format!(
+        "[camera]\nsource = {{ ros2 = \"camera/image_raw\" }}\ndomain_id = {domain}\n\
+         loopback = true\nqos = \"reliable\"\n"
+    )
+}
+
 #[test]
 fn the_hil_episode_grasps_with_the_base_and_the_camera_over_ros2() {
     let _serial = serial();
     let dir = temp("hil-ros2-camera");
-    let emulator = emulator_with(&paper(), None);
-    let (_node, base) = base_emulator(63, &paper());
-    // The local renderer's frames go out as sensor_msgs/Image (mono8, 1280x720) and the loop
-    // reads them back over DDS.
+    let emulator = robot_emulator(63, &paper());
+    // The emulated robot's renders come as sensor_msgs/Image (mono8, 1280x720) over DDS; the
+    // gripper is the twin's (its arm and base mirroring the emulator's).
     let extra = format!("{}{}", ros2_base(63), ros2_camera(63));
-    let path = robot_toml(&dir, &emulator, &extra);
+    let path = robot_toml(&dir, emulator.ur(), &extra);
     // A third node hears the images: their header stamps are the system time, as a camera
     // driver's are.
     let listener_node = RosNode::new(
@@ -993,7 +1034,7 @@ fn the_hil_episode_grasps_with_the_base_and_the_camera_over_ros2() {
     let sink = heard.clone();
     let _images = listener_node
         .listen::<Image, _>(
-            "hvs_test/image_raw",
+            "camera/image_raw",
             &Qos::ROS_DEFAULT,
             Duration::from_millis(20),
             move |d| {
@@ -1010,15 +1051,11 @@ fn the_hil_episode_grasps_with_the_base_and_the_camera_over_ros2() {
         )
         .unwrap();
     let (session, _) = connect(&path, false, None);
-    let run = session.run(&mut |_| {});
+    let run = session.run(&mut []);
     let r = &run.result;
     let summary = hvs::robot::robot_summary(&run);
     let stamps = heard.lock().unwrap().clone();
-    let exposed: Vec<f64> = stamps
-        .iter()
-        .filter(|(stamp, _)| *stamp > 0.0)
-        .map(|(stamp, now)| now - stamp)
-        .collect();
+    let exposed: Vec<f64> = stamps.iter().map(|(stamp, now)| now - stamp).collect();
     assert!(
         exposed.len() > 200 && exposed.iter().all(|lag| (0.0..1.0).contains(lag)),
         "{} images; header stamp to receipt (s): {:?}",
@@ -1039,14 +1076,15 @@ fn the_hil_episode_grasps_with_the_base_and_the_camera_over_ros2() {
     );
     println!(
         "HIL ros2 camera: grasp pose after {:?} s, {} periods; bottle grasped {} held {}; \
-         stop {:?}: {}; {} Twists received",
+         stop {:?}: {}; {} Twists received, {} images published",
         r.grasp_pose_secs,
         r.iterations,
         r.grasped,
         r.gripper_holding,
         run.stop.kind,
         run.stop.reason,
-        base.twists().len()
+        emulator.base().twists().len(),
+        emulator.images_published()
     );
     assert_eq!(run.stop.kind, StopKind::Finished, "{}", run.stop.reason);
     assert!(
@@ -1056,31 +1094,33 @@ fn the_hil_episode_grasps_with_the_base_and_the_camera_over_ros2() {
     );
     let grasp = r.grasp_pose_secs.unwrap();
     assert!((25.0..40.0).contains(&grasp), "{grasp} s");
-    emulator.shutdown();
-}
-
-/// robot.toml lines for the camera over ROS 2 on `domain`, the local renderer's frames published
-/// on `hvs_test/image_raw` and read back.
-fn ros2_camera(domain: u16) -> String {
-    format!(
-        "[camera]\nsource = {{ ros2 = \"hvs_test/image_raw\" }}\ndomain_id = {domain}\n\
-         loopback = true\nqos = \"reliable\"\npublish_sim = true\n"
-    )
+    emulator.shutdown().unwrap();
 }
 
 #[test]
 fn stale_frames_over_ros2_stop_the_robot() {
     let _serial = serial();
     let dir = temp("ros2-stale-frame");
-    // The renderer's frames stop at 2 s: nothing more is published.
-    std::fs::write(dir.join("scene.toml"), "[camera]\nfails_at_s = 2.0\n").unwrap();
-    let emulator = emulator_with(&paper(), None);
-    let extra = format!("[scene]\nscenario = \"scene.toml\"\n{}", ros2_camera(64));
-    let (session, _) = connect(&robot_toml(&dir, &emulator, &extra), false, None);
-    let run = session.run(&mut |_| {});
+    let emulator = robot_emulator(64, &paper());
+    let extra = format!("{}{}", ros2_base(64), ros2_camera(64));
+    let (session, _) = connect(&robot_toml(&dir, emulator.ur(), &extra), false, None);
+    let (run, paused) = std::thread::scope(|s| {
+        let running = s.spawn(move || session.run(&mut []));
+        std::thread::sleep(Duration::from_secs(2));
+        let running = assert_servoing(emulator.ur(), running, "before the fault");
+        // The camera stops: nothing more is published.
+        emulator.pause_camera(true);
+        let paused = Instant::now();
+        (running.join().unwrap(), paused)
+    });
+    let zeroed = run.stop.zeroed_at.unwrap();
     println!(
-        "stale frame over ROS 2: stopped {:?} at {:.3} s: {}; zero {:.3} ms after",
-        run.stop.kind, run.stop.t_s, run.stop.reason, run.stop.detect_to_zero_ms
+        "stale frame over ROS 2: stopped {:?} at {:.3} s: {}; camera stop to zero commands \
+         {:.1} ms",
+        run.stop.kind,
+        run.stop.t_secs,
+        run.stop.reason,
+        (zeroed - paused).as_secs_f64() * 1e3
     );
     assert_eq!(run.stop.kind, StopKind::StaleFrame, "{}", run.stop.reason);
     assert!(
@@ -1088,19 +1128,25 @@ fn stale_frames_over_ros2_stop_the_robot() {
         "{}",
         run.stop.reason
     );
-    // The last frame arrives just after 1.9 s; older than two periods from 2.1 s on.
-    assert!((2.1..2.35).contains(&run.stop.t_s), "{}", run.stop.t_s);
+    // The last frame arrives up to a frame period (0.1 s) before the stop; it is older than two
+    // periods (0.2 s) from then on, seen at the next period's start (0.1 s).
+    assert!(
+        zeroed - paused < Duration::from_millis(400),
+        "{:?}",
+        zeroed - paused
+    );
     assert!(run.stop.arm_stop_sent);
-    assert_eq!(mode(&emulator), Some(MODE_STOP));
-    emulator.shutdown();
+    assert_eq!(mode(emulator.ur()), Some(MODE_STOP));
+    emulator.shutdown().unwrap();
 }
 
 #[test]
 fn a_malformed_image_over_ros2_stops_the_robot() {
     let _serial = serial();
     let dir = temp("ros2-malformed");
-    let emulator = emulator_with(&paper(), None);
-    let (session, _) = connect(&robot_toml(&dir, &emulator, &ros2_camera(65)), false, None);
+    let emulator = robot_emulator(65, &paper());
+    let extra = format!("{}{}", ros2_base(65), ros2_camera(65));
+    let (session, _) = connect(&robot_toml(&dir, emulator.ur(), &extra), false, None);
     // Another publisher on the topic, sending one image whose data is a byte short.
     let node = RosNode::new(
         &NodeConfig::loopback()
@@ -1109,15 +1155,15 @@ fn a_malformed_image_over_ros2_stops_the_robot() {
     )
     .unwrap();
     let config = ImagePublisherConfig {
-        topic: "hvs_test/image_raw".into(),
+        topic: "camera/image_raw".into(),
         qos: Qos::ROS_DEFAULT,
         ..ImagePublisherConfig::default()
     };
     let publisher = ImagePublisher::new(&node, &config).unwrap();
     let (run, sent) = std::thread::scope(|s| {
-        let running = s.spawn(move || session.run(&mut |_| {}));
+        let running = s.spawn(move || session.run(&mut []));
         std::thread::sleep(Duration::from_secs(2));
-        let running = assert_servoing(&emulator, running, "before the fault");
+        let running = assert_servoing(emulator.ur(), running, "before the fault");
         let bad = Image {
             width: 1280,
             height: 720,
@@ -1135,7 +1181,7 @@ fn a_malformed_image_over_ros2_stops_the_robot() {
         "malformed image over ROS 2: stopped {:?} at {:.3} s: {}; publish to zero commands \
          {:.1} ms",
         run.stop.kind,
-        run.stop.t_s,
+        run.stop.t_secs,
         run.stop.reason,
         (zeroed - sent).as_secs_f64() * 1e3
     );
@@ -1151,8 +1197,146 @@ fn a_malformed_image_over_ros2_stops_the_robot() {
         "{:?}",
         zeroed - sent
     );
-    assert_eq!(mode(&emulator), Some(MODE_STOP));
-    emulator.shutdown();
+    assert_eq!(mode(emulator.ur()), Some(MODE_STOP));
+    emulator.shutdown().unwrap();
+}
+
+/// robot.toml lines for every device of [`robot_emulator`] on `domain`, and no gripper: no
+/// simulator on `hvs robot`'s side.
+fn every_device_remote(domain: u16) -> String {
+    format!(
+        "{}{}[gripper]\nsource = \"none\"\n",
+        ros2_base(domain),
+        ros2_camera(domain)
+    )
+}
+
+/// `hvs` with no graphics adapter: only Vulkan, and no Vulkan driver.
+fn without_adapter(c: &mut Command) -> &mut Command {
+    c.env("WGPU_BACKEND", "vulkan")
+        .env("VK_ICD_FILENAMES", "/nonexistent/icd.json")
+        .env("VK_DRIVER_FILES", "/nonexistent/icd.json")
+}
+
+#[test]
+fn with_every_device_remote_the_robot_runs_no_simulator_and_needs_no_adapter() {
+    let _serial = serial();
+    let dir = temp("remote");
+    // The environment has no graphics adapter: the simulator cannot run there.
+    let snapshot = without_adapter(
+        Command::new(env!("CARGO_BIN_EXE_hvs"))
+            .args(["run", "--out"])
+            .arg(dir.join("run")),
+    )
+    .output()
+    .unwrap();
+    let err = String::from_utf8_lossy(&snapshot.stderr);
+    assert_eq!(snapshot.status.code(), Some(2), "{err}");
+    assert!(err.contains("no graphics adapter"), "{err}");
+
+    // The camera at 30 Hz, as most are (a 10 Hz camera beside the 10 Hz loop, unsynchronised,
+    // leaves about a quarter of the periods without a new frame: the loop coasts through them).
+    let mut scene = paper();
+    scene.camera.rate_hz = 30.0;
+    let emulator = robot_emulator(67, &scene);
+    let config = robot_toml(&dir, emulator.ur(), &every_device_remote(67));
+    let out = dir.join("dry");
+    let o = without_adapter(&mut hvs_robot(
+        &config,
+        &out,
+        &["--dry-run", "--duration", "5"],
+    ))
+    .output()
+    .unwrap();
+    let stdout = String::from_utf8_lossy(&o.stdout);
+    println!("{stdout}");
+    assert_eq!(
+        o.status.code(),
+        Some(0),
+        "{stdout}{}",
+        String::from_utf8_lossy(&o.stderr)
+    );
+    assert!(stdout.contains("no simulator"), "{stdout}");
+    let summary: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("summary.json")).unwrap()).unwrap();
+    assert_eq!(summary["robot"]["twin"], false);
+    assert_eq!(summary["robot"]["stop"]["kind"], "duration");
+    // The frames came over DDS and the marker was found in them; the commands were logged. The
+    // camera's 10 Hz is not the loop's (no common clock): about a quarter of the periods have no
+    // new frame, and the loop coasts through them.
+    let csv = std::fs::read_to_string(out.join("run.csv")).unwrap();
+    let rows: Vec<Vec<&str>> = csv
+        .lines()
+        .skip(1)
+        .map(|l| l.split(',').collect())
+        .collect();
+    let visible = rows.iter().filter(|r| r[41] == "1").count();
+    let searched: u64 = summary["tracker_searches"]
+        .as_object()
+        .unwrap()
+        .values()
+        .map(|v| v.as_u64().unwrap())
+        .sum();
+    println!(
+        "dry run without a simulator: the marker found in {visible} of {searched} frames \
+         searched, {} periods",
+        rows.len()
+    );
+    assert!(rows.len() >= 45, "{} periods", rows.len());
+    assert!(
+        visible as u64 * 10 >= searched * 9 && visible * 10 >= rows.len() * 6,
+        "the marker in {visible} of {searched} frames, {} periods",
+        rows.len()
+    );
+    let commands = std::fs::read_to_string(out.join("commands.csv")).unwrap();
+    let moving = commands
+        .lines()
+        .skip(1)
+        .filter(|l| {
+            l.split(',')
+                .skip(3)
+                .take(6)
+                .any(|q| q.parse::<f64>().is_ok_and(|q| q.abs() > 1e-3))
+        })
+        .count();
+    assert!(moving >= 40, "{moving} would-be commands\n{commands}");
+    assert!(emulator.images_published() > 50);
+    assert!(
+        emulator.base().twists().iter().all(|t| t.is_zero()),
+        "a dry run tells the base to rest"
+    );
+
+    // A live run to the grasp pose, where the grasp says it needs a gripper.
+    let out = dir.join("live");
+    let o = without_adapter(&mut hvs_robot(&config, &out, &[]))
+        .output()
+        .unwrap();
+    let stdout = String::from_utf8_lossy(&o.stdout);
+    println!("{stdout}");
+    assert_eq!(
+        o.status.code(),
+        Some(1),
+        "{stdout}{}",
+        String::from_utf8_lossy(&o.stderr)
+    );
+    let summary: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("summary.json")).unwrap()).unwrap();
+    assert_eq!(summary["robot"]["stop"]["kind"], "no_gripper", "{summary}");
+    assert_eq!(summary["converged"], true, "{summary}");
+    let grasp = summary["time_s"].as_f64().unwrap();
+    assert!((25.0..40.0).contains(&grasp), "{grasp} s");
+    assert!(
+        emulator
+            .base()
+            .twists()
+            .iter()
+            .filter(|t| !t.is_zero())
+            .count()
+            > 100,
+        "the base was driven over ROS 2"
+    );
+    assert_eq!(mode(emulator.ur()), Some(MODE_STOP));
+    emulator.shutdown().unwrap();
 }
 
 #[test]
@@ -1178,30 +1362,32 @@ fn a_dry_run_replays_recorded_frames() {
     // Live runs on a recording are refused: it does not see the arm move.
     let loaded = config::load(&path, None).unwrap();
     let options = SessionOptions {
-        method: Method::Hvs,
+        law: Law::Hvs,
         dry_run: false,
         speed_scale: 1.0,
-        duration_s: None,
-        keep_colour: false,
+        duration_secs: None,
     };
     let e = RobotSession::connect(&loaded, options, Arc::new(AtomicBool::new(false)))
         .unwrap_err()
         .to_string();
     assert!(e.contains("only with --dry-run"), "{e}");
     let (session, _) = connect(&path, true, Some(5.0));
-    let run = session.run(&mut |_| {});
+    let run = session.run(&mut []);
     let samples = &run.result.samples;
     let seen = samples.iter().filter(|s| s.marker_visible).count();
     let commanded = run
         .periods
         .iter()
-        .filter(|p| p.qd.is_some_and(|qd| qd.iter().any(|v| v.abs() > 1e-3)))
+        .filter(|p| {
+            p.qd.as_ref()
+                .is_some_and(|qd| qd.iter().any(|v| v.abs() > 1e-3))
+        })
         .count();
     println!(
         "frames replay: stopped {:?} at {:.3} s: {}; marker seen in {seen} of {} periods, {commanded} \
          moving arm commands logged (none sent)",
         run.stop.kind,
-        run.stop.t_s,
+        run.stop.t_secs,
         run.stop.reason,
         samples.len()
     );
@@ -1349,11 +1535,19 @@ fn calibrate_collect_moves_the_ur_and_the_hand_eye_recovers_the_mount() {
     );
     assert!(t < 1e-3 && r < 0.1f64.to_radians(), "{t} m, {r} rad");
 
-    // The frames over ROS 2 (the local renderer's, published and read back), faster.
+    emulator.shutdown();
+
+    // Every device over its protocol (the whole simulated robot behind them, none on this
+    // side), faster.
+    let robot = robot_emulator(66, &s);
+    let start = robot.ur().arm_reading().q;
     let config = robot_toml(
         &dir,
-        &emulator,
-        &format!("[scene]\nscenario = \"cell.toml\"\n{}", ros2_camera(66)),
+        robot.ur(),
+        &format!(
+            "[scene]\nscenario = \"cell.toml\"\n{}",
+            every_device_remote(66)
+        ),
     );
     let said = collect(
         &config.display().to_string(),
@@ -1362,12 +1556,12 @@ fn calibrate_collect_moves_the_ur_and_the_hand_eye_recovers_the_mount() {
     .unwrap();
     println!("{said}");
     assert!(
-        said.contains("frames from ROS 2 topic hvs_test/image_raw")
+        said.contains("frames from the ROS 2 camera /camera/image_raw")
             && said.contains("pose  4: marker at"),
         "{said}"
     );
-    assert_still(&emulator, &start);
-    emulator.shutdown();
+    assert_still(robot.ur(), &start);
+    robot.shutdown().unwrap();
 }
 
 #[test]

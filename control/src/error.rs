@@ -79,16 +79,11 @@ pub enum Error {
         /// Why it is invalid.
         reason: String,
     },
-    /// A robot driver reported a fault: connection lost, stale data, a protective or emergency
-    /// stop, a refused command. The driver's own error type says which (for the UR arm,
-    /// `hvs_hardware::Error`, also kept by the driver as its last fault).
-    #[error("{device}: {message}")]
-    Device {
-        /// The driver (`"ur arm"`, ...).
-        device: String,
-        /// What happened, in the driver's words.
-        message: String,
-    },
+    /// A device reported a fault: which device, what kind (connection lost, stale data, a
+    /// protective or emergency stop, a refused command, ...) and the driver's words. The stop
+    /// a run makes is decided from the kind, never from the text.
+    #[error("{0}")]
+    Device(DeviceFault),
     /// A marker description file is invalid.
     #[error("marker file {source_name}: {message}")]
     MarkerFile {
@@ -117,6 +112,99 @@ pub enum Error {
         /// What was not finite.
         what: &'static str,
     },
+}
+
+/// Which of the robot's devices a fault came from.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+pub enum DeviceKind {
+    /// The arm (joint encoders, joint-velocity commands).
+    Arm,
+    /// The mobile base (odometry, (v, ω) commands).
+    Base,
+    /// The gripper.
+    Gripper,
+    /// The camera.
+    Camera,
+}
+
+impl DeviceKind {
+    /// The lower-case name (`arm`, `base`, `gripper`, `camera`).
+    pub fn name(self) -> &'static str {
+        match self {
+            Self::Arm => "arm",
+            Self::Base => "base",
+            Self::Gripper => "gripper",
+            Self::Camera => "camera",
+        }
+    }
+}
+
+/// What kind of fault a device reported (arci's structured device errors).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+#[non_exhaustive]
+pub enum FaultKind {
+    /// The connection to the device is gone (closed, reset, or silent beyond its time-out).
+    ConnectionLost,
+    /// The device's data is too old, or none came: a stalled or dead publisher.
+    Stale,
+    /// The controller reports a protective stop.
+    ProtectiveStop,
+    /// The controller reports an emergency stop.
+    EmergencyStop,
+    /// The device will not move: another safety mode, the robot not running, its program
+    /// stopped.
+    NotReady,
+    /// A number that is not finite, in the device's data or in a command to it.
+    NonFinite,
+    /// A command would bring a joint to its position limit.
+    JointLimit,
+    /// Data from the device that does not decode (malformed messages, bad images).
+    Protocol,
+    /// The device refused a command.
+    Refused,
+    /// The robot has no such device (a gripper that is not configured).
+    Missing,
+    /// A recorded stream came to its end (recorded frames played back).
+    Ended,
+    /// Anything else.
+    Other,
+}
+
+/// A structured device fault: see [`Error::Device`].
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+#[error("{driver}: {message}")]
+pub struct DeviceFault {
+    /// Which device.
+    pub device: DeviceKind,
+    /// What kind of fault.
+    pub kind: FaultKind,
+    /// The driver, for people (`"UR arm"`, `"ROS 2 base"`).
+    pub driver: String,
+    /// What happened, in the driver's words.
+    pub message: String,
+}
+
+impl DeviceFault {
+    /// A fault of `device`'s `driver`.
+    pub fn new(
+        device: DeviceKind,
+        kind: FaultKind,
+        driver: impl Into<String>,
+        message: impl Into<String>,
+    ) -> Self {
+        Self {
+            device,
+            kind,
+            driver: driver.into(),
+            message: message.into(),
+        }
+    }
+}
+
+impl From<DeviceFault> for Error {
+    fn from(fault: DeviceFault) -> Self {
+        Self::Device(fault)
+    }
 }
 
 /// Result with [`Error`].

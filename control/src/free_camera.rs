@@ -9,30 +9,16 @@ use nalgebra::{Isometry3, Point3, Vector2, Vector6};
 
 use crate::camera::Intrinsics;
 use crate::ibvs::{FeatureSpace, Ibvs, ImagePoints};
-use crate::pbvs::{Pbvs, pose_error};
+use crate::law::ServoLaw;
+use crate::pbvs::pose_error;
 use crate::velocity_twist::{exp_twist, world_gripper_twist_from_camera_twist};
-
-/// Which law moves the camera.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub enum CameraLaw {
-    /// IBVS in normalized coordinates.
-    Ibvs(Ibvs),
-    /// PBVS on the camera pose in the object frame (the world-frame convention of [`crate::pbvs`]).
-    Pbvs(Pbvs),
-    /// The hybrid law (Eq. 33) with the camera as the "gripper".
-    Hybrid {
-        /// Position part.
-        pbvs: Pbvs,
-        /// Image part.
-        ibvs: Ibvs,
-    },
-}
 
 /// A free-camera servo run's settings.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct FreeCameraServo {
-    /// The law.
-    pub law: CameraLaw,
+    /// The law (PBVS on the camera pose in the object frame, with the world-frame convention
+    /// of [`crate::pbvs`]; the hybrid law with the camera as the "gripper").
+    pub law: ServoLaw,
     /// Side of the square whose corners are the four points (m) (default: 0.2).
     pub square_side: f64,
     /// Period (s) (default: 0.04).
@@ -128,12 +114,12 @@ impl FreeCameraServo {
                 Vector6::new(v.x, v.y, v.z, om.x, om.y, om.z)
             };
             let twist = match self.law {
-                CameraLaw::Ibvs(i) => {
+                ServoLaw::Ibvs(i) => {
                     normalized(i)
                         .camera_twist(&current, &desired, &unit)
                         .camera_twist
                 }
-                CameraLaw::Pbvs(p) => to_camera(
+                ServoLaw::Pbvs(p) => to_camera(
                     p.gripper_twist(&pose_error(
                         &world_from_camera,
                         &world_from_goal,
@@ -141,7 +127,7 @@ impl FreeCameraServo {
                     ))
                     .0,
                 ),
-                CameraLaw::Hybrid { pbvs, ibvs } => {
+                ServoLaw::Hybrid { pbvs, ibvs } => {
                     let vp = pbvs
                         .gripper_twist(&pose_error(
                             &world_from_camera,

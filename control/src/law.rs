@@ -10,7 +10,74 @@ use crate::pbvs::{Pbvs, pose_error};
 use crate::pinv::{PseudoInverseMethod, pseudo_inverse};
 use crate::velocity_twist::world_gripper_twist_from_camera_twist;
 
-/// Which law drives the gripper.
+/// The three laws the paper compares, by name: what `--method`, robot.toml's `[servo] method`
+/// and the records call the law. [`Law::with_gains`] makes the [`ServoLaw`] it names.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord)]
+pub enum Law {
+    /// Image-based (Eq. 31).
+    Ibvs,
+    /// Position-based (Eq. 27).
+    Pbvs,
+    /// The hybrid law (Eq. 33).
+    Hvs,
+}
+
+impl Law {
+    /// All three, in the paper's Table 1 order.
+    pub const ALL: [Self; 3] = [Self::Ibvs, Self::Pbvs, Self::Hvs];
+    /// Their names, in the same order.
+    pub const NAMES: [&'static str; 3] = ["ibvs", "pbvs", "hvs"];
+
+    /// The lower-case name (`ibvs`, `pbvs`, `hvs`).
+    pub fn name(self) -> &'static str {
+        match self {
+            Self::Ibvs => "ibvs",
+            Self::Pbvs => "pbvs",
+            Self::Hvs => "hvs",
+        }
+    }
+
+    /// The law with constant gains: IBVS λ = `ibvs`, PBVS κ = `pbvs`, the hybrid law κ, λ =
+    /// `hybrid` (the paper's: 0.2, 0.2 and [0.1, 0.1]).
+    pub fn with_gains(self, ibvs: f64, pbvs: f64, hybrid: [f64; 2]) -> ServoLaw {
+        let image = |g| Ibvs {
+            gain: crate::gain::Gain::Constant(g),
+            ..Ibvs::default()
+        };
+        let position = |g| Pbvs {
+            gain: crate::gain::Gain::Constant(g),
+            ..Pbvs::default()
+        };
+        match self {
+            Self::Ibvs => ServoLaw::Ibvs(image(ibvs)),
+            Self::Pbvs => ServoLaw::Pbvs(position(pbvs)),
+            Self::Hvs => ServoLaw::Hybrid {
+                pbvs: position(hybrid[0]),
+                ibvs: image(hybrid[1]),
+            },
+        }
+    }
+}
+
+impl std::fmt::Display for Law {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(self.name())
+    }
+}
+
+impl std::str::FromStr for Law {
+    type Err = String;
+
+    fn from_str(s: &str) -> Result<Self, Self::Err> {
+        Self::ALL
+            .into_iter()
+            .find(|l| l.name() == s)
+            .ok_or_else(|| format!("`{s}`: expected hvs, ibvs or pbvs"))
+    }
+}
+
+/// A law with its gains: what drives the gripper (or, in [`crate::free_camera`], a free
+/// camera).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub enum ServoLaw {
     /// Eq. (31): `V_g = −λ H L_i⁺ e_i`.

@@ -22,7 +22,7 @@
 //! Conventions: SI units, radians; URDF/REP-103 frames; OpenCV camera frame; transforms named
 //! `a_from_b`; twists `(v, ω)`; commands `(θ̇1..θ̇6, ω, v)`. See `docs/conventions.md`.
 
-pub use error::{Error, Result};
+pub use error::{DeviceFault, DeviceKind, Error, FaultKind, Result};
 
 pub mod calibration;
 pub mod camera;

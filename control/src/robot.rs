@@ -7,10 +7,19 @@
 //! - [`Robot`]: all three, plus the whole-body command `(θ̇1..θ̇6, ω, v)` and a stop.
 //! - [`Camera`]: frames with timestamps and the intrinsics they were taken with.
 //!
+//! Faults come back as [`crate::Error::Device`], structured (which device, what kind), so that
+//! whoever runs the loop decides the stop from the fault itself. Each trait's optional methods
+//! (with defaults) are what a real-time runtime asks of a driver: a stop that the controller
+//! itself carries out, a handle that stops the arm from another thread (a panic hook), the
+//! controller's acknowledgement of a command, a common time origin for the stamps.
+//!
 //! [`DummyRobot`] is a kinematic test double; [`VelocityLimiter`] wraps any robot and saturates
 //! its commands (direction kept), and is a robot itself.
 
-use image::GrayImage;
+use std::sync::Arc;
+use std::time::{Duration, Instant};
+
+use image::{GrayImage, RgbImage};
 
 use crate::camera::Intrinsics;
 use crate::error::{Error, Result};
@@ -59,22 +68,83 @@ pub struct Frame {
     pub sequence: u64,
     /// The grey image.
     pub image: GrayImage,
+    /// The same frame in colour, when the camera keeps it (for saving and recording; the
+    /// loop reads `image`).
+    pub colour: Option<RgbImage>,
+}
+
+impl Frame {
+    /// A grey frame exposed at `stamp_secs`.
+    pub fn grey(stamp_secs: f64, sequence: u64, image: GrayImage) -> Self {
+        Self {
+            stamp_secs,
+            sequence,
+            image,
+            colour: None,
+        }
+    }
+}
+
+/// Stops the arm from any thread (a panic hook): returns whether the stop went out.
+pub type StopHandle = Arc<dyn Fn() -> bool + Send + Sync>;
+
+/// An arm command as the driver sent it.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct SentCommand {
+    /// The joint speeds after the driver's own limits (rad/s).
+    pub velocities: ArmJoints,
+    /// When it was handed to the connection.
+    pub at: Instant,
+    /// Its sequence number on the wire, when the protocol numbers commands.
+    pub sequence: Option<i64>,
 }
 
 /// Joint encoders and joint-velocity commands.
 pub trait Arm {
-    /// The latest encoder reading.
+    /// The latest encoder reading; an error when the arm cannot be used (its controller's
+    /// safety state, stale data, a lost connection).
     fn joint_state(&self) -> Result<JointState>;
     /// Commands joint velocities (rad/s), held until the next command.
     fn command_joint_velocities(&mut self, velocities: &ArmJoints) -> Result<()>;
+    /// Stops the arm as its controller stops it after a fault (default: zero velocities).
+    fn stop_arm(&mut self) -> Result<()> {
+        self.command_joint_velocities(&ArmJoints::zeros())
+    }
+    /// A handle that stops the arm from any thread, for a panic hook (default: none).
+    fn stop_handle(&self) -> Option<StopHandle> {
+        None
+    }
+    /// The last command as the driver sent it (default: unknown).
+    fn last_sent(&self) -> Option<SentCommand> {
+        None
+    }
+    /// Waits up to `timeout` for the controller to report the last command taken; returns
+    /// when it was seen (default: the protocol has no such report, `None`).
+    fn confirm_command(&mut self, timeout: Duration) -> Result<Option<Instant>> {
+        let _ = timeout;
+        Ok(None)
+    }
+    /// Puts the time origin of [`JointState::stamp_secs`] at `epoch` (a run's start) (default:
+    /// the device keeps its own clock).
+    fn set_epoch(&mut self, epoch: Instant) {
+        let _ = epoch;
+    }
 }
 
 /// Wheel odometry and (v, ω) commands of a differential base.
 pub trait MobileBase {
-    /// The latest odometry.
+    /// The latest odometry; an error when it is stale or the base cannot be used.
     fn odometry(&self) -> Result<BaseOdometry>;
     /// Commands forward speed `v` (m/s) and turn rate `omega` (rad/s).
     fn command_base_velocity(&mut self, v: f64, omega: f64) -> Result<()>;
+    /// Stops the base (default: a zero command).
+    fn stop_base(&mut self) -> Result<()> {
+        self.command_base_velocity(0.0, 0.0)
+    }
+    /// Odometry messages received so far, for drivers that count them (default: none).
+    fn messages_received(&self) -> Option<u64> {
+        None
+    }
 }
 
 /// A parallel gripper with one actuated degree of freedom.
@@ -115,6 +185,100 @@ pub trait Camera {
     }
     /// The newest frame, `None` when no new frame has come since the last call.
     fn latest_frame(&mut self) -> Result<Option<Frame>>;
+    /// How old the newest frame the camera has delivered is at `now_secs` (s, the clock of
+    /// [`Camera::set_epoch`]), taken or not: since it arrived for a driver, since its exposure
+    /// for a simulated camera; `None` when none has come (default: the camera does not say).
+    fn newest_frame_age_secs(&self, now_secs: f64) -> Option<f64> {
+        let _ = now_secs;
+        None
+    }
+    /// Puts the time origin of the frames' stamps at `epoch` (a run's start) (default: the
+    /// camera keeps its own clock).
+    fn set_epoch(&mut self, epoch: Instant) {
+        let _ = epoch;
+    }
+    /// Keep each frame in colour too ([`Frame::colour`]), when the camera can (default: it
+    /// cannot).
+    fn keep_colour(&mut self, keep: bool) {
+        let _ = keep;
+    }
+    /// The driver, for people (`"ROS 2 camera zed/image"`) (default: `"camera"`).
+    fn driver(&self) -> String {
+        "camera".into()
+    }
+}
+
+// Boxed devices are devices (a robot assembled from configuration holds them boxed).
+impl<A: Arm + ?Sized> Arm for Box<A> {
+    fn joint_state(&self) -> Result<JointState> {
+        (**self).joint_state()
+    }
+    fn command_joint_velocities(&mut self, velocities: &ArmJoints) -> Result<()> {
+        (**self).command_joint_velocities(velocities)
+    }
+    fn stop_arm(&mut self) -> Result<()> {
+        (**self).stop_arm()
+    }
+    fn stop_handle(&self) -> Option<StopHandle> {
+        (**self).stop_handle()
+    }
+    fn last_sent(&self) -> Option<SentCommand> {
+        (**self).last_sent()
+    }
+    fn confirm_command(&mut self, timeout: Duration) -> Result<Option<Instant>> {
+        (**self).confirm_command(timeout)
+    }
+    fn set_epoch(&mut self, epoch: Instant) {
+        (**self).set_epoch(epoch);
+    }
+}
+
+impl<B: MobileBase + ?Sized> MobileBase for Box<B> {
+    fn odometry(&self) -> Result<BaseOdometry> {
+        (**self).odometry()
+    }
+    fn command_base_velocity(&mut self, v: f64, omega: f64) -> Result<()> {
+        (**self).command_base_velocity(v, omega)
+    }
+    fn stop_base(&mut self) -> Result<()> {
+        (**self).stop_base()
+    }
+    fn messages_received(&self) -> Option<u64> {
+        (**self).messages_received()
+    }
+}
+
+impl<G: Gripper + ?Sized> Gripper for Box<G> {
+    fn command_gripper(&mut self, close: bool) -> Result<()> {
+        (**self).command_gripper(close)
+    }
+    fn gripper_state(&self) -> Result<GripperState> {
+        (**self).gripper_state()
+    }
+}
+
+impl<C: Camera + ?Sized> Camera for Box<C> {
+    fn intrinsics(&self) -> Intrinsics {
+        (**self).intrinsics()
+    }
+    fn distortion(&self) -> Option<crate::distortion::Distortion> {
+        (**self).distortion()
+    }
+    fn latest_frame(&mut self) -> Result<Option<Frame>> {
+        (**self).latest_frame()
+    }
+    fn newest_frame_age_secs(&self, now_secs: f64) -> Option<f64> {
+        (**self).newest_frame_age_secs(now_secs)
+    }
+    fn set_epoch(&mut self, epoch: Instant) {
+        (**self).set_epoch(epoch);
+    }
+    fn keep_colour(&mut self, keep: bool) {
+        (**self).keep_colour(keep);
+    }
+    fn driver(&self) -> String {
+        (**self).driver()
+    }
 }
 
 /// A kinematic test double: commands are followed exactly, odometry is exact.

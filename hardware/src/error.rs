@@ -468,6 +468,34 @@ impl Error {
         )
     }
 
+    /// The kind of device fault this error is (what a run's stop is decided from).
+    pub fn fault_kind(&self) -> hvs_control::FaultKind {
+        use hvs_control::FaultKind as K;
+        match self {
+            Error::ProtectiveStop => K::ProtectiveStop,
+            Error::EmergencyStop { .. } => K::EmergencyStop,
+            Error::SafetyStop { .. }
+            | Error::RobotNotRunning { .. }
+            | Error::ProgramNotRunning { .. } => K::NotReady,
+            Error::NonFinite { .. } => K::NonFinite,
+            e if e.is_stale() => K::Stale,
+            e if e.is_connection_lost() => K::ConnectionLost,
+            Error::Protocol { .. }
+            | Error::UnexpectedPackage { .. }
+            | Error::Decode { .. }
+            | Error::InvalidMessage { .. }
+            | Error::Image { .. } => K::Protocol,
+            Error::Refused { .. } | Error::ProtocolVersionRefused { .. } => K::Refused,
+            _ => K::Other,
+        }
+    }
+
+    /// This error as `device`'s fault through hvs-control's traits, `driver` naming it for
+    /// people (`"UR arm"`).
+    pub fn fault(&self, device: hvs_control::DeviceKind, driver: &str) -> hvs_control::Error {
+        hvs_control::DeviceFault::new(device, self.fault_kind(), driver, self.to_string()).into()
+    }
+
     /// Whether the error is a safety state of the controller (protective, emergency or
     /// safeguard stop, robot not running, program not running).
     pub fn is_safety_stop(&self) -> bool {

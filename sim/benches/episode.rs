@@ -1,18 +1,15 @@
-//! One whole paper episode (HVS, the default scenario): physics at 1 kHz, 1280x720 frames at
+//! One whole paper episode (HVS, the default scenario) on hvs-runtime's loop: physics at 1 kHz, 1280x720 frames at
 //! 10 Hz, detection, pose, filter, law, the grasp and lift. The stage split is printed once.
 #![allow(missing_docs, clippy::unwrap_used)]
 
 use criterion::{Criterion, criterion_group, criterion_main};
-use hvs_sim::{Episode, EpisodeOptions, Method, Scenario};
+use hvs_control::law::Law;
+use hvs_runtime::EpisodeOptions;
+use hvs_sim::Scenario;
 
 fn episode(c: &mut Criterion) {
     let scenario = Scenario::default();
-    let run = || {
-        Episode::new(&scenario, EpisodeOptions::new(Method::Hvs))
-            .unwrap()
-            .run(|_, _| {})
-            .unwrap()
-    };
+    let run = || hvs_sim::run_episode(&scenario, EpisodeOptions::new(Law::Hvs)).unwrap();
     let r = run();
     let t = r.timing;
     eprintln!(

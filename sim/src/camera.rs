@@ -39,9 +39,6 @@ pub struct SimCamera {
     /// Brightness and contrast as a table of the 256 grey levels (`None`: identity).
     levels: Option<[u8; 256]>,
     keep_colour: bool,
-    last_rgb: Option<image::RgbImage>,
-    /// The exposure time of `last_rgb` (s).
-    last_rgb_stamp: Option<f64>,
     noise: Option<ImageNoise>,
 }
 
@@ -109,8 +106,6 @@ impl SimCamera {
             sequence: 0,
             levels: levels(scenario.camera.brightness, scenario.camera.contrast),
             keep_colour: false,
-            last_rgb: None,
-            last_rgb_stamp: None,
             noise: {
                 let n = &world.scenario().noise;
                 (n.image_std > 0.0).then(|| ImageNoise::new(n.image_std, n.seed))
@@ -118,14 +113,10 @@ impl SimCamera {
         })
     }
 
-    /// Also keep each frame in colour, for [`SimCamera::last_rgb`] (default: off, the loop reads
-    /// grey frames only, and reading back colour costs time).
+    /// Also keep each frame in colour, in [`Frame::colour`] (default: off, the loop reads grey
+    /// frames only, and reading back colour costs time).
     pub fn keep_colour(&mut self, keep: bool) {
         self.keep_colour = keep;
-        if !keep {
-            self.last_rgb = None;
-            self.last_rgb_stamp = None;
-        }
     }
 
     /// Exposes a frame of `world` now, with the scenario's brightness, contrast and sensor noise
@@ -184,11 +175,10 @@ impl SimCamera {
                 stamp_secs: now,
                 sequence: self.sequence,
                 image: frame.grey,
+                colour: frame.colour,
             },
         ));
         self.deliver(now);
-        self.last_rgb_stamp = frame.colour.is_some().then_some(now);
-        self.last_rgb = frame.colour;
         Ok(())
     }
 
@@ -229,17 +219,6 @@ impl SimCamera {
             exposed += 1;
         }
         Ok(exposed)
-    }
-
-    /// The colour image of the last capture, when [`SimCamera::keep_colour`] is on (for saving
-    /// frame sequences).
-    pub fn last_rgb(&self) -> Option<&image::RgbImage> {
-        self.last_rgb.as_ref()
-    }
-
-    /// The exposure time (s) of [`SimCamera::last_rgb`]'s frame.
-    pub fn last_rgb_stamp(&self) -> Option<f64> {
-        self.last_rgb_stamp
     }
 
     /// The renderer's adapter.

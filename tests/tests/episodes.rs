@@ -4,20 +4,19 @@
 #![allow(missing_docs, clippy::unwrap_used)]
 
 use hvs_control::grasp::Phase;
-use hvs_sim::{Episode, EpisodeOptions, EpisodeResult, Method, Scenario};
+use hvs_control::law::Law;
+use hvs_runtime::{EpisodeOptions, EpisodeResult, StopKind};
+use hvs_sim::Scenario;
 
-fn run(method: Method) -> EpisodeResult {
-    Episode::new(&Scenario::default(), EpisodeOptions::new(method))
-        .unwrap()
-        .run(|_, _| {})
-        .unwrap()
+fn run(law: Law) -> EpisodeResult {
+    hvs_sim::run_episode(&Scenario::default(), EpisodeOptions::new(law)).unwrap()
 }
 
 fn check_grasp(r: &EpisodeResult) {
     let t = r.table1();
     eprintln!(
         "{}: grasp pose after {:?} s ({} periods), pre-grasp {:?} s; base path {:.3} m / {:.3} m = {:.4}, gripper {:.3} / {:.3} = {:.4}, peak base speed {:.2} m/s; failure {:?}",
-        r.method,
+        r.law,
         t.time_s,
         r.iterations,
         r.pre_grasp_secs,
@@ -30,25 +29,21 @@ fn check_grasp(r: &EpisodeResult) {
         t.max_base_speed_mps,
         r.failure
     );
-    assert!(
-        r.converged,
-        "{}: did not converge: {:?}",
-        r.method, r.failure
-    );
-    assert!(r.grasped, "{}: the bottle was not lifted", r.method);
-    assert!(r.gripper_holding, "{}: the gripper reports empty", r.method);
+    assert!(r.converged, "{}: did not converge: {:?}", r.law, r.failure);
+    assert!(r.grasped, "{}: the bottle was not lifted", r.law);
+    assert!(r.gripper_holding, "{}: the gripper reports empty", r.law);
     let last = r.servo_samples().last().unwrap();
     assert!(
         last.true_distance < 0.02,
         "{}: true gripper error {} m at the grasp pose",
-        r.method,
+        r.law,
         last.true_distance
     );
     let lost = r
         .samples
         .iter()
         .filter(|s| s.phase.is_servoing() && !s.marker_visible);
-    assert_eq!(lost.count(), 0, "{}: the marker left the view", r.method);
+    assert_eq!(lost.count(), 0, "{}: the marker left the view", r.law);
 }
 
 /// Eq. (36): V = ½(e_pᵀe_p + e_iᵀe_i) must fall along each servo stage once the transient
@@ -75,7 +70,7 @@ fn worst_lyapunov_rise(r: &EpisodeResult, transient: f64) -> (f64, usize) {
 
 #[test]
 fn hvs_grasps_the_bottle_its_lyapunov_function_falls_and_the_filter_smooths() {
-    let r = run(Method::Hvs);
+    let r = run(Law::Hvs);
     check_grasp(&r);
     let (rise, checked) = worst_lyapunov_rise(&r, 1.0);
     let v0 = r.samples[0].lyapunov;
@@ -102,8 +97,8 @@ fn hvs_grasps_the_bottle_its_lyapunov_function_falls_and_the_filter_smooths() {
 #[test]
 fn ibvs_and_pbvs_grasp_the_bottle_and_order_their_paths_as_the_paper() {
     let (ibvs, pbvs) = std::thread::scope(|s| {
-        let i = s.spawn(|| run(Method::Ibvs));
-        let p = s.spawn(|| run(Method::Pbvs));
+        let i = s.spawn(|| run(Law::Ibvs));
+        let p = s.spawn(|| run(Law::Pbvs));
         (i.join().unwrap(), p.join().unwrap())
     });
     check_grasp(&ibvs);
@@ -116,14 +111,11 @@ fn ibvs_and_pbvs_grasp_the_bottle_and_order_their_paths_as_the_paper() {
     assert!(i.max_base_speed_mps > p.max_base_speed_mps);
 }
 
-fn run_with(method: Method, edit: impl FnOnce(&mut Scenario)) -> EpisodeResult {
+fn run_with(law: Law, edit: impl FnOnce(&mut Scenario)) -> EpisodeResult {
     let mut scenario = Scenario::default();
     edit(&mut scenario);
     scenario.validate().unwrap();
-    Episode::new(&scenario, EpisodeOptions::new(method))
-        .unwrap()
-        .run(|_, _| {})
-        .unwrap()
+    hvs_sim::run_episode(&scenario, EpisodeOptions::new(law)).unwrap()
 }
 
 /// A camera slower than the loop (7 Hz), faster (15 Hz), losing a fifth of its frames, or seeing
@@ -148,7 +140,7 @@ fn slow_fast_and_lossy_cameras_all_grasp() {
     let results: Vec<(&str, EpisodeResult)> = std::thread::scope(|s| {
         let handles: Vec<_> = cases
             .iter()
-            .map(|(name, edit)| (*name, s.spawn(move || run_with(Method::Hvs, edit))))
+            .map(|(name, edit)| (*name, s.spawn(move || run_with(Law::Hvs, edit))))
             .collect();
         handles
             .into_iter()
@@ -173,7 +165,7 @@ fn slow_fast_and_lossy_cameras_all_grasp() {
 /// last frame (4.9 s), then stops the robot, and the episode fails with the reason.
 #[test]
 fn a_camera_that_stops_for_good_stops_the_robot() {
-    let r = run_with(Method::Hvs, |s| s.camera.fails_at_s = Some(5.0));
+    let r = run_with(Law::Hvs, |s| s.camera.fails_at_s = Some(5.0));
     let coast = Scenario::default().servo.coast;
     let last_frame = 4.9;
     let first_stop = r
@@ -198,6 +190,7 @@ fn a_camera_that_stops_for_good_stops_the_robot() {
         "moved again without a camera"
     );
     assert!(!r.converged);
+    assert_eq!(r.stop.kind, StopKind::MarkerLost, "{}", r.stop.reason);
     assert!(
         r.failure
             .as_deref()

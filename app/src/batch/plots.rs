@@ -138,7 +138,7 @@ pub fn time_to_grasp(
         )?;
         let n = counts.len().max(1) as f64;
         for (k, (m, bars)) in counts.iter().enumerate() {
-            let color = hvs_sim::Method::ALL
+            let color = hvs_control::law::Law::ALL
                 .iter()
                 .find(|x| x.name() == m)
                 .map_or(PALETTE[k % PALETTE.len()], |x| method_color(*x));
@@ -175,7 +175,7 @@ pub fn cells(path: &Path, report: &Report) -> anyhow::Result<()> {
         )?;
         let n = report.methods.len().max(1) as f64;
         for (k, m) in report.methods.iter().enumerate() {
-            let color = hvs_sim::Method::ALL
+            let color = hvs_control::law::Law::ALL
                 .iter()
                 .find(|x| x.name() == m.method)
                 .map_or(PALETTE[k % PALETTE.len()], |x| method_color(*x));

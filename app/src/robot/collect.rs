@@ -1,4 +1,4 @@
-//! `hvs calibrate collect --config robot.toml`: the hand-eye poses on the robot. The UR moves,
+//! `hvs calibrate collect --config robot.toml`: the hand-eye poses on the robot. The arm moves,
 //! slowly and inside the joint-limit guard, through poses around its current one from which
 //! the camera is predicted to see the whole marker (from where it sees it now and the current
 //! hand-eye transform); at each, once the arm is at rest, a fresh frame is taken and the
@@ -7,9 +7,10 @@
 //! read-only, looks at the marker, plans the poses and prints them: nothing moves, nothing is
 //! written.
 //!
-//! The camera is robot.toml's: `"sim"` (the local world, its arm mirroring the UR's measured
-//! joints), `{ ros2 = ... }` or `{ v4l2 = ... }`. Any fault (the arm's state, the guard, the
-//! camera, Ctrl-C) stops the arm and ends the collection with nothing written.
+//! The devices are `hvs robot`'s ([`super::devices`]): the camera is robot.toml's (`"sim"`, the
+//! twin's renderer, its arm mirroring the measured joints; `{ ros2 = ... }` or
+//! `{ v4l2 = ... }`). Any fault (the arm's state, the guard, the camera, Ctrl-C) stops the arm
+//! and ends the collection with nothing written.
 
 use std::io::Write;
 use std::path::PathBuf;
@@ -20,14 +21,14 @@ use std::time::{Duration, Instant};
 use anyhow::{Context, bail};
 use hvs_control::camera::Intrinsics;
 use hvs_control::distortion::Distortion;
-use hvs_control::kinematics::{ARM_DOF, ArmJoints, MobileManipulator};
-use hvs_hardware::ur::UrArm;
-use hvs_sim::{SimCamera, SimWorld};
+use hvs_control::kinematics::{ArmJoints, BasePose, MobileManipulator};
+use hvs_control::robot::{BaseOdometry, JointState};
+use hvs_control::{Error, FaultKind};
+use hvs_runtime::{Measured, Rig, sleep_until};
 use nalgebra::{Isometry3, Point3};
 
-use super::sources::{RosCameraLink, V4l2Link, connect_camera};
-use super::stack::{check_start, connect_arm, joint_guard};
-use super::{JointGuard, LoadedConfig, StopKind, config, mirror_arm, sleep_until};
+use super::config::{self, LoadedConfig};
+use super::devices::{ConnectOptions, GuardSettings, connect};
 use crate::calibrate::{self, Observation, POSES_FILE};
 
 /// The fastest a joint may move while collecting (rad/s).
@@ -61,28 +62,17 @@ pub struct CollectOptions {
     pub seed: u64,
 }
 
-/// Where the frames come from.
-enum Eye {
-    /// The local world's renderer.
-    Sim,
-    /// A ROS 2 topic (with `publish_sim`, the local renderer's frames through it).
-    Ros2(Box<RosCameraLink>),
-    /// A V4L2 camera.
-    V4l2(Box<V4l2Link>),
-}
-
-/// The arm, the local world mirroring it and the camera, for one collection.
-struct Rig {
-    arm: UrArm,
-    world: SimWorld,
-    local: SimCamera,
-    eye: Eye,
-    guard: JointGuard,
-    stale_after: Duration,
+/// The devices of one collection, moved slice by slice.
+struct Mover {
+    rig: Rig,
+    guard: GuardSettings,
     max_speed: f64,
-    steps_per_slice: usize,
     interrupt: Arc<AtomicBool>,
-    clock: Instant,
+    origin: Instant,
+    /// Slices passed since `origin`.
+    slices: u64,
+    /// The odometry frame in the world: its first reading put at the scene's start.
+    world_from_odom: BasePose,
     intrinsics: Intrinsics,
     distortion: Option<Distortion>,
 }
@@ -102,60 +92,34 @@ pub fn collect(
     if !(v.is_finite() && v > 0.0 && v <= MAX_COLLECT_SPEED) {
         bail!("--max-joint-speed {v}: must be in (0, {MAX_COLLECT_SPEED}] rad/s");
     }
+    if let config::CameraSource::Frames(dir) = &c.camera.source {
+        bail!(
+            "robot config: [camera] source = {{ frames = \"{}\" }}: recorded frames do not see \
+             the arm move; collecting needs a live camera (sim, ros2 or v4l2)",
+            dir.display()
+        );
+    }
     let file = options.out.join(POSES_FILE);
     if !options.dry_run {
         crate::frames::check_new_file(&file, options.force)?;
     }
-    let model = crate::batch::model()?;
-    let (arm, state, addr) = connect_arm(c, &model, options.dry_run, c.safety.max_speed_scale)?;
-    let guard = joint_guard(c, &model);
-    check_start(&guard, &state.actual_q, &addr)?;
-    let q0 = ArmJoints::from(state.actual_q);
-    let mut scenario = loaded.scenario.clone();
-    scenario.robot.joints = state.actual_q;
-    let world = SimWorld::new(&scenario)?;
-    let local = SimCamera::new(&world)?;
-    let (intrinsics, distortion) = {
-        use hvs_control::robot::Camera;
-        (local.intrinsics(), local.distortion())
-    };
-    let stale_frame_s = c.safety.stale_frame_periods * scenario.servo.period;
-    let clock = Instant::now();
-    let (eye, source) = match &c.camera.source {
-        config::CameraSource::Sim => (Eye::Sim, "the simulator's renderer".to_string()),
-        config::CameraSource::Ros2(topic) => (
-            Eye::Ros2(Box::new(connect_camera(
-                &c.camera,
-                topic,
-                &local,
-                stale_frame_s,
-            )?)),
-            format!("ROS 2 topic {topic}"),
-        ),
-        config::CameraSource::V4l2(v) => {
-            let link = V4l2Link::open(
-                &v.driver_config(intrinsics.width, intrinsics.height)?,
-                intrinsics,
-                distortion,
-                clock,
-            )?;
-            (
-                Eye::V4l2(Box::new(link)),
-                format!("V4L2 {}", v.device.display()),
-            )
-        }
-        config::CameraSource::Frames(dir) => bail!(
-            "robot config: [camera] source = {{ frames = \"{}\" }}: recorded frames do not see \
-             the arm move; collecting needs a live camera (sim, ros2 or v4l2)",
-            dir.display()
-        ),
-    };
+    let connected = connect(
+        loaded,
+        ConnectOptions {
+            dry_run: options.dry_run,
+            speed_scale: c.safety.max_speed_scale,
+        },
+    )?;
+    let model = connected.model.clone();
+    let q0 = ArmJoints::from(connected.start_q);
+    let mut rig = connected.rig;
+    let origin = Instant::now();
+    rig.arm.set_epoch(origin);
+    rig.camera.set_epoch(origin);
+    let source = rig.camera.driver();
+    let (intrinsics, distortion) = (rig.camera.intrinsics(), rig.camera.distortion());
     // The simulator's own mount is the truth only when its renderer made the frames.
-    let simulated = match &eye {
-        Eye::Sim => true,
-        Eye::Ros2(_) => c.camera.publish_sim,
-        Eye::V4l2(_) => false,
-    };
+    let simulated = c.camera.source == config::CameraSource::Sim;
     let urdf_gripper_from_camera =
         model.flange_from_gripper().inverse() * model.flange_from_camera();
     let gripper_from_camera = c
@@ -165,34 +129,32 @@ pub fn collect(
         .map_or(urdf_gripper_from_camera, |h| {
             h.camera_from_gripper().inverse()
         });
-    let speed_limit = arm
-        .config()
+    let speed_limit = connected
         .joint_speed_limits
         .iter()
         .fold(f64::INFINITY, |a, &b| a.min(b));
-    let mut rig = Rig {
-        arm,
-        world,
-        local,
-        eye,
-        guard,
-        stale_after: Duration::from_secs_f64(c.safety.stale_state_s),
+    let first_odometry = rig.base.odometry().map_err(anyhow::Error::from)?;
+    let mut mover = Mover {
+        world_from_odom: rig.start_base.compose(&first_odometry.pose.inverse()),
+        rig,
+        guard: connected.guard,
         max_speed: options.max_joint_speed.min(speed_limit),
-        steps_per_slice: ((SLICE_SECS * scenario.physics.rate_hz).round() as usize).max(1),
         interrupt,
-        clock,
+        origin,
+        slices: 0,
         intrinsics,
         distortion,
     };
     writeln!(
         out,
-        "hvs calibrate collect: {} poses, the UR at {addr}{}, frames from {source}, joints at \
+        "hvs calibrate collect: {} poses, the UR at {}{}, frames from the {source}, joints at \
          most {:.2} rad/s",
         options.poses,
+        connected.arm_address,
         if options.dry_run { " (dry run)" } else { "" },
-        rig.max_speed
+        mover.max_speed
     )?;
-    let result = rig.collect(
+    let result = mover.collect(
         &model,
         q0,
         &gripper_from_camera,
@@ -201,14 +163,12 @@ pub fn collect(
         &file,
         out,
     );
-    if !options.dry_run {
-        let _ = rig.arm.stop();
-    }
-    rig.arm.close();
+    let _ = mover.rig.arm.stop_arm();
+    // Dropping the rig closes the devices.
     result
 }
 
-impl Rig {
+impl Mover {
     #[allow(clippy::too_many_arguments)]
     fn collect(
         &mut self,
@@ -283,7 +243,7 @@ impl Rig {
                     continue;
                 }
             };
-            let q = ArmJoints::from(self.state_at_rest()?.actual_q);
+            let q = self.state_at_rest()?.positions;
             records.push(seen.record(&model.arm_base_from_gripper(&q), &q));
             writeln!(
                 out,
@@ -306,51 +266,60 @@ impl Rig {
     }
 
     /// The arm's state with the checks of `hvs robot` (a dry run's: no program runs).
-    fn state(&self) -> anyhow::Result<hvs_hardware::ur::ArmState> {
-        let dry_run = self.arm.config().read_only;
-        super::stack::checked_state(&self.arm, dry_run, self.stale_after)
-            .map_err(|(_, why)| anyhow::anyhow!("{why}"))
+    fn state(&self) -> anyhow::Result<JointState> {
+        self.rig.arm.joint_state().map_err(anyhow::Error::from)
     }
 
     /// The state of the arm at rest, before it is commanded: a stale one (this process kept
     /// from running, say by a long frame) is waited out for up to [`FRAME_TIMEOUT_SECS`]; any
     /// other fault is one.
-    fn state_at_rest(&self) -> anyhow::Result<hvs_hardware::ur::ArmState> {
+    fn state_at_rest(&self) -> anyhow::Result<JointState> {
         let deadline = Instant::now() + Duration::from_secs_f64(FRAME_TIMEOUT_SECS);
         loop {
-            let dry_run = self.arm.config().read_only;
-            match super::stack::checked_state(&self.arm, dry_run, self.stale_after) {
-                Err((StopKind::StaleState, _)) if Instant::now() < deadline => {
+            match self.rig.arm.joint_state() {
+                Err(Error::Device(f))
+                    if f.kind == FaultKind::Stale && Instant::now() < deadline =>
+                {
                     std::thread::sleep(Duration::from_millis(2));
                 }
-                r => return r.map_err(|(_, why)| anyhow::anyhow!("{why}")),
+                r => return r.map_err(anyhow::Error::from),
             }
         }
     }
 
-    /// One control slice: mirrors the UR's measured joints in the local world and steps it.
-    fn mirror(&mut self, state: &hvs_hardware::ur::ArmState) {
-        mirror_arm(&mut self.world, state);
-        for _ in 0..self.steps_per_slice {
-            self.world.step();
+    /// Waits for the next slice, then reads the arm and the base and passes the slice in the
+    /// twin (its arm mirroring the measured joints, its camera exposing the frames due).
+    fn slice(&mut self) -> anyhow::Result<()> {
+        self.slices += 1;
+        let t = self.slices as f64 * SLICE_SECS;
+        let deadline = (self.origin + Duration::from_secs_f64(t)).max(Instant::now());
+        if !sleep_until(Some(&self.interrupt), deadline) {
+            bail!("interrupted (Ctrl-C, SIGTERM or SIGHUP): the arm stopped, nothing written");
         }
-    }
-
-    fn sleep_slice(&self, deadline: Instant) -> anyhow::Result<()> {
-        sleep_until(&self.interrupt, deadline)
-            .map_err(|(_, why)| anyhow::anyhow!("{why}: the arm stopped, nothing written"))
+        let joints = self.state()?;
+        let odometry = self.rig.base.odometry().map_err(anyhow::Error::from)?;
+        if let Some(plant) = &mut self.rig.plant {
+            let odometry = BaseOdometry {
+                pose: self.world_from_odom.compose(&odometry.pose),
+                ..odometry
+            };
+            plant
+                .advance(SLICE_SECS, Some(&Measured { joints, odometry }), false)
+                .map_err(anyhow::Error::from)?;
+            plant.begin_period(t).map_err(anyhow::Error::from)?;
+        }
+        Ok(())
     }
 
     /// Moves the arm to `target` in a straight line in joint space at most `max_speed`, stops
     /// it, and lets it rest [`SETTLE_SECS`].
     fn move_to(&mut self, target: &ArmJoints) -> anyhow::Result<()> {
         let start = Instant::now();
-        let far = (target - ArmJoints::from(self.state_at_rest()?.actual_q)).amax();
+        let far = (target - self.state_at_rest()?.positions).amax();
         let limit = Duration::from_secs_f64(10.0 + 3.0 * far / self.max_speed);
-        let mut deadline = Instant::now();
         loop {
             let state = self.state()?;
-            let err = target - ArmJoints::from(state.actual_q);
+            let err = target - state.positions;
             if err.amax() < ARRIVED_RAD {
                 break;
             }
@@ -362,74 +331,52 @@ impl Rig {
                 );
             }
             let scale = MOVE_GAIN.min(self.max_speed / err.amax());
-            let qd: [f64; ARM_DOF] = std::array::from_fn(|j| err[j] * scale);
-            if let Some(why) = self.guard.check(&state.actual_q, &qd) {
-                bail!("{why}");
-            }
-            self.arm
-                .command_speeds(&qd)
-                .map_err(|e| anyhow::anyhow!("UR arm: {e}"))?;
-            self.mirror(&state);
-            deadline += Duration::from_secs_f64(SLICE_SECS);
-            self.sleep_slice(deadline)?;
+            // The guard refuses a command towards a limit, and stops the arm in its place.
+            self.rig
+                .arm
+                .command_joint_velocities(&(err * scale))
+                .map_err(anyhow::Error::from)?;
+            self.slice()?;
         }
-        self.arm
-            .stop()
-            .map_err(|e| anyhow::anyhow!("UR arm: {e}"))?;
+        self.rig.arm.stop_arm().map_err(anyhow::Error::from)?;
         let rest = Instant::now() + Duration::from_secs_f64(SETTLE_SECS);
         while Instant::now() < rest {
-            let state = self.state()?;
-            self.mirror(&state);
-            deadline += Duration::from_secs_f64(SLICE_SECS);
-            self.sleep_slice(deadline.max(Instant::now()))?;
+            self.slice()?;
         }
         Ok(())
     }
 
-    /// A frame taken now (the arm at rest), and the marker in it.
+    /// A frame taken now (the arm at rest: one exposed from now on), and the marker in it.
     fn look(&mut self) -> anyhow::Result<Observation> {
-        let now = Instant::now();
-        let camera_err = |(_, why): (StopKind, String)| anyhow::anyhow!("{why}");
-        let image = match &mut self.eye {
-            Eye::Sim => {
-                use hvs_control::robot::Camera;
-                self.local.capture(&self.world)?;
-                self.local
-                    .latest_frame()?
-                    .context("the simulated camera gave no frame")?
-                    .image
+        let since = self.slices as f64 * SLICE_SECS;
+        let deadline = Instant::now() + Duration::from_secs_f64(FRAME_TIMEOUT_SECS);
+        // The frames already there are older.
+        while self
+            .rig
+            .camera
+            .latest_frame()
+            .map_err(anyhow::Error::from)?
+            .is_some()
+        {}
+        let frame = loop {
+            self.slice()?;
+            if let Some(f) = self
+                .rig
+                .camera
+                .latest_frame()
+                .map_err(anyhow::Error::from)?
+                && f.stamp_secs >= since - 1e-9
+            {
+                break f;
             }
-            Eye::Ros2(link) => {
-                let before = link.camera.frames_received();
-                if link.publishes_sim() {
-                    self.local.capture(&self.world)?;
-                }
-                link.pass_on(&mut self.local, f64::INFINITY)
-                    .map_err(camera_err)?;
-                let deadline = now + Duration::from_secs_f64(FRAME_TIMEOUT_SECS);
-                while link.camera.frames_received() <= before {
-                    if Instant::now() >= deadline {
-                        bail!(
-                            "ROS 2 camera {}: no frame within {FRAME_TIMEOUT_SECS} s",
-                            link.camera.topic()
-                        );
-                    }
-                    std::thread::sleep(Duration::from_millis(2));
-                }
-                link.camera
-                    .latest_frame()
-                    .map_err(|e| anyhow::anyhow!("ROS 2 camera: {e}"))?
-                    .context("the ROS 2 camera's frame was already taken")?
-                    .image
-            }
-            Eye::V4l2(link) => {
-                let since = now.saturating_duration_since(self.clock).as_secs_f64();
-                link.frame_after(since, Duration::from_secs_f64(FRAME_TIMEOUT_SECS))
-                    .map_err(camera_err)?
-                    .image
+            if Instant::now() >= deadline {
+                bail!(
+                    "{}: no frame within {FRAME_TIMEOUT_SECS} s",
+                    self.rig.camera.driver()
+                );
             }
         };
-        calibrate::observe(&image, &self.intrinsics, self.distortion.as_ref())
+        calibrate::observe(&frame.image, &self.intrinsics, self.distortion.as_ref())
     }
 }
 
@@ -441,7 +388,7 @@ impl Rig {
 fn plan_poses(
     model: &MobileManipulator,
     q0: &ArmJoints,
-    guard: &JointGuard,
+    guard: &GuardSettings,
     base_from_target: &Isometry3<f64>,
     gripper_from_camera: &Isometry3<f64>,
     k: &Intrinsics,
@@ -516,7 +463,7 @@ mod tests {
 
     #[test]
     fn planned_poses_see_the_marker_stay_inside_the_limits_and_differ() {
-        let model = crate::batch::model().unwrap();
+        let model = hvs_sim::robot_model().unwrap();
         let s = hvs_sim::Scenario::default();
         let q0 = ArmJoints::from(s.goal.joints);
         let gripper_from_camera =
@@ -529,10 +476,10 @@ mod tests {
             );
         let base_from_target =
             model.arm_base_from_gripper(&q0) * gripper_from_camera * camera_from_target;
-        let guard = JointGuard {
-            limits: [[-6.0, 6.0]; ARM_DOF],
+        let guard = GuardSettings {
+            limits: [[-6.0, 6.0]; hvs_control::kinematics::ARM_DOF],
             margin_rad: 0.05,
-            lookahead_s: 0.2,
+            lookahead_secs: 0.2,
         };
         let k = s.intrinsics();
         let plan = plan_poses(

@@ -9,7 +9,7 @@ use hvs_sim::Scenario;
 use nalgebra::{Isometry3, Translation3, UnitQuaternion, Vector3};
 use serde::Deserialize;
 
-use crate::cli::LawName;
+use hvs_control::law::Law;
 
 /// The whole file.
 #[derive(Debug, Clone, PartialEq, Deserialize)]
@@ -23,6 +23,12 @@ pub struct RobotConfig {
     /// The camera.
     #[serde(default)]
     pub camera: CameraSection,
+    /// The gripper.
+    #[serde(default)]
+    pub gripper: GripperSection,
+    /// The simulated twin.
+    #[serde(default)]
+    pub twin: TwinSection,
     /// The scene: the scenario of the simulated parts, the marker and the goal.
     #[serde(default)]
     pub scene: SceneSection,
@@ -254,11 +260,6 @@ pub struct CameraSection {
     /// With `ros2`: DDS on 127.0.0.1 only (default: false).
     #[serde(default)]
     pub loopback: bool,
-    /// With `ros2`: publish the local renderer's frames on the topic (as `mono8`) and read them
-    /// back from it: the hardware-in-the-loop test of the image path without a camera
-    /// (default: false).
-    #[serde(default)]
-    pub publish_sim: bool,
     /// A calibration file (OpenCV YAML/JSON, ROS `camera_info` YAML; relative to robot.toml):
     /// the real camera's intrinsics, size and lens distortion, in place of the scenario's
     /// `[camera]` ones (default: the scenario's).
@@ -278,11 +279,42 @@ impl Default for CameraSection {
             domain_id: 0,
             qos: best_effort(),
             loopback: false,
-            publish_sim: false,
             calibration: None,
             hand_eye: None,
         }
     }
+}
+
+/// Where the gripper is.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize, Default)]
+#[serde(rename_all = "snake_case")]
+pub enum GripperSource {
+    /// The simulated twin's gripper (the scene's; it closes on the simulated bottle).
+    #[default]
+    Sim,
+    /// No gripper: the robot servos to the grasp pose, and the grasp stops there, saying it
+    /// needs one.
+    None,
+}
+
+/// `[gripper]`.
+#[derive(Debug, Clone, PartialEq, Eq, Deserialize, Default)]
+#[serde(deny_unknown_fields, default)]
+pub struct GripperSection {
+    /// `"sim"` (default) or `"none"`.
+    pub source: GripperSource,
+}
+
+/// `[twin]`: a simulated mirror of the robot (the scene's world, its arm following the
+/// measured joints, its base the odometry), for the recordings and figures. The twin is made
+/// whenever a device is `"sim"` (it is then that device); with every device real it is off
+/// unless asked for, and it never renders unless the camera is `"sim"`: a robot with every
+/// device real needs no graphics adapter.
+#[derive(Debug, Clone, PartialEq, Eq, Deserialize, Default)]
+#[serde(deny_unknown_fields, default)]
+pub struct TwinSection {
+    /// Make the twin even with every device real (default: false).
+    pub enabled: bool,
 }
 
 /// `[camera.hand_eye]`: `camera_from_gripper` (the paper's T_c2e).
@@ -362,7 +394,7 @@ pub struct LoadedConfig {
     /// The scene (the scenario named, or the paper's).
     pub scenario: Scenario,
     /// The law.
-    pub method: hvs_sim::Method,
+    pub method: Law,
 }
 
 fn fail(
@@ -402,7 +434,7 @@ fn topic_problem(topic: &str) -> Option<&'static str> {
 }
 
 /// Reads robot.toml's text (`path` for messages and relative paths).
-pub fn parse(text: &str, path: &Path, method: Option<LawName>) -> anyhow::Result<LoadedConfig> {
+pub fn parse(text: &str, path: &Path, method: Option<Law>) -> anyhow::Result<LoadedConfig> {
     let source = path.display().to_string();
     let mut config: RobotConfig = toml::from_str(text)
         .map_err(|e| anyhow::anyhow!("robot config {source}: {}", e.to_string().trim_end()))?;
@@ -521,17 +553,9 @@ pub fn parse(text: &str, path: &Path, method: Option<LawName>) -> anyhow::Result
         *dir = relative(dir);
     }
     let method = match (method, config.servo.method.as_deref()) {
-        (Some(m), _) => hvs_sim::Method::from(m),
-        (None, None | Some("hvs")) => hvs_sim::Method::Hvs,
-        (None, Some("ibvs")) => hvs_sim::Method::Ibvs,
-        (None, Some("pbvs")) => hvs_sim::Method::Pbvs,
-        (None, Some(other)) => {
-            return Err(f(
-                "servo",
-                "method",
-                format!("`{other}`: expected hvs, ibvs or pbvs"),
-            ));
-        }
+        (Some(m), _) => m,
+        (None, None) => Law::Hvs,
+        (None, Some(name)) => name.parse().map_err(|why| f("servo", "method", why))?,
     };
     let mut scenario = match &config.scene.scenario {
         None => Scenario::default(),
@@ -573,7 +597,7 @@ pub fn parse(text: &str, path: &Path, method: Option<LawName>) -> anyhow::Result
 }
 
 /// Reads robot.toml.
-pub fn load(path: &Path, method: Option<LawName>) -> anyhow::Result<LoadedConfig> {
+pub fn load(path: &Path, method: Option<Law>) -> anyhow::Result<LoadedConfig> {
     let text = std::fs::read_to_string(path)
         .map_err(|e| anyhow::anyhow!("robot config {}: cannot read: {e}", path.display()))?;
     parse(&text, path, method)
@@ -594,7 +618,7 @@ mod tests {
         assert_eq!(c.safety, SafetySection::default());
         assert_eq!(c.base, BaseSection::default());
         assert_eq!(c.camera, CameraSection::default());
-        assert_eq!(loaded.method, hvs_sim::Method::Hvs);
+        assert_eq!(loaded.method, Law::Hvs);
         let minimal = parse("[arm]\nur = \"h\"\n", Path::new("r.toml"), None).unwrap();
         assert_eq!(minimal.config.safety, c.safety);
         assert_eq!(minimal.config.arm.watchdog_hz, c.arm.watchdog_hz);

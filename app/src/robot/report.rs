@@ -6,14 +6,17 @@ use std::io::Write;
 use std::path::{Path, PathBuf};
 
 use anyhow::Context;
-use hvs_sim::EpisodeOptions;
+use hvs_runtime::{
+    EpisodeOptions, PeriodRecord, PeriodView, RecordError, Recorder, RunEnd, Stop, Tracking,
+};
 use serde_json::{Value, json};
 
-use super::{RobotRun, RobotSession, SessionOptions, StopKind};
+use super::session::{RobotInfo, RobotRun, RobotSession, SessionOptions};
 use crate::Outcome;
 use crate::cli::RobotArgs;
 use crate::frames::FrameWriter;
-use crate::run::{RUN_FILES, prepare_dir, progress_bar, write_outputs_with};
+use crate::output::{RUN_FILES, RunFiles, prepare_dir, robot_succeeded as succeeded};
+use crate::recorders::{FrameRecorder, Progress, progress_bar};
 
 /// The files `hvs robot` writes into its output directory.
 pub const ROBOT_FILES: [&str; 8] = [
@@ -39,73 +42,133 @@ fn spread(values: impl Iterator<Item = f64>) -> Value {
 }
 
 /// The robot's part of `summary.json`.
-pub fn robot_summary(run: &RobotRun) -> Value {
+fn summary_of(
+    info: &RobotInfo,
+    stop: &Stop,
+    periods: &[PeriodRecord],
+    tracking: &Tracking,
+    truth: hvs_runtime::TruthSource,
+) -> Value {
     json!({
-        "dry_run": run.dry_run,
-        "max_speed_scale": run.speed_scale,
-        "controller": run.controller,
-        "start_joints_rad": run.start_q,
-        "stop": run.stop,
+        "dry_run": info.dry_run,
+        "max_speed_scale": info.speed_scale,
+        "controller": info.controller,
+        "start_joints_rad": info.start_q,
+        "stop": stop,
         "latency_ms": {
-            "frame_to_command": spread(run.periods.iter().filter_map(|p| p.frame_to_command_ms)),
+            "frame_to_command": spread(periods.iter().filter_map(|p| p.frame_to_command_ms)),
             "command_to_controller": spread(
-                run.periods.iter().filter_map(|p| p.command_to_controller_ms)
+                periods.iter().filter_map(|p| p.command_to_controller_ms)
             ),
         },
-        "arm_tracking": run.tracking,
-        "commands_sent": run.periods.iter().filter(|p| p.sequence.is_some()).count(),
-        "truth": if run.ros2_base {
-            "the simulated camera and scene; the arm's from the UR's encoders and the base's \
-             from the ROS 2 odometry, mirrored"
-        } else {
-            "the simulated base, camera and scene; the arm's from the UR's encoders, mirrored"
-        },
+        "arm_tracking": tracking,
+        "commands_sent": periods.iter().filter(|p| p.sequence.is_some()).count(),
+        "twin": info.twin,
+        "truth": truth.describe(),
     })
 }
 
-/// `commands.csv`: one row per period.
-pub fn commands_csv(run: &RobotRun) -> String {
-    let mut s = String::from(
-        "t,sent_at,dry_run,qd1,qd2,qd3,qd4,qd5,qd6,v,omega,sequence,frame_age,\
-         frame_to_command_ms,command_to_controller_ms\n",
-    );
+/// The robot's part of `summary.json` of a finished run.
+pub fn robot_summary(run: &RobotRun) -> Value {
+    summary_of(
+        &run.info,
+        &run.stop,
+        &run.periods,
+        &run.tracking,
+        run.result.truth,
+    )
+}
+
+/// The header of `commands.csv`.
+const COMMANDS_HEADER: &str = "t,sent_at,dry_run,qd1,qd2,qd3,qd4,qd5,qd6,v,omega,sequence,\
+frame_age,frame_to_command_ms,command_to_controller_ms\n";
+
+/// One row of `commands.csv`.
+fn commands_row(s: &mut String, p: &PeriodRecord, dry_run: bool) {
     let cell = |s: &mut String, x: Option<f64>| {
         s.push(',');
         if let Some(x) = x.filter(|x| x.is_finite()) {
             let _ = write!(s, "{x}");
         }
     };
+    let _ = write!(s, "{}", p.t_secs);
+    cell(s, p.sent_secs);
+    let _ = write!(s, ",{}", u8::from(dry_run));
+    for j in 0..hvs_control::kinematics::ARM_DOF {
+        cell(s, p.qd.as_ref().and_then(|q| q.get(j).copied()));
+    }
+    cell(s, p.base.map(|b| b.0));
+    cell(s, p.base.map(|b| b.1));
+    cell(s, p.sequence.map(|q| q as f64));
+    cell(s, p.frame_age_secs);
+    cell(s, p.frame_to_command_ms);
+    cell(s, p.command_to_controller_ms);
+    s.push('\n');
+}
+
+/// `commands.csv` of a finished run: one row per period.
+pub fn commands_csv(run: &RobotRun) -> String {
+    let mut s = String::from(COMMANDS_HEADER);
     for p in &run.periods {
-        let _ = write!(s, "{}", p.t_s);
-        cell(&mut s, p.sent_s);
-        let _ = write!(s, ",{}", u8::from(run.dry_run));
-        for j in 0..hvs_control::kinematics::ARM_DOF {
-            cell(&mut s, p.qd.map(|q| q[j]));
-        }
-        cell(&mut s, p.base.map(|b| b.0));
-        cell(&mut s, p.base.map(|b| b.1));
-        cell(&mut s, p.sequence.map(f64::from));
-        cell(&mut s, p.frame_age_s);
-        cell(&mut s, p.frame_to_command_ms);
-        cell(&mut s, p.command_to_controller_ms);
-        s.push('\n');
+        commands_row(&mut s, p, run.info.dry_run);
     }
     s
 }
 
-/// Writes every file of a run into `dir`.
-pub fn write_run(
-    dir: &Path,
-    session_scenario: &hvs_sim::Scenario,
-    run: &RobotRun,
-) -> anyhow::Result<()> {
-    let options = EpisodeOptions::new(run.result.method);
-    let mut extra = serde_json::Map::new();
-    extra.insert("robot".into(), robot_summary(run));
-    write_outputs_with(dir, session_scenario, &run.result, options, extra)?;
-    let path = dir.join("commands.csv");
-    std::fs::write(&path, commands_csv(run))
-        .with_context(|| format!("cannot write {}", path.display()))
+/// Writes `commands.csv` row by row as the run goes (every period's arm and base command, its
+/// sequence number, its latencies), flushed each period.
+#[derive(Debug)]
+pub struct CommandsCsv {
+    path: PathBuf,
+    file: Option<std::io::BufWriter<std::fs::File>>,
+    dry_run: bool,
+    line: String,
+}
+
+impl CommandsCsv {
+    /// `commands.csv` in `dir` (prepared by [`prepare_dir`]).
+    pub fn new(dir: &Path, dry_run: bool) -> Self {
+        Self {
+            path: dir.join("commands.csv"),
+            file: None,
+            dry_run,
+            line: String::new(),
+        }
+    }
+
+    fn write(&mut self, text: &str) -> Result<(), RecordError> {
+        let path = &self.path;
+        let file = match &mut self.file {
+            Some(f) => f,
+            None => {
+                let f = std::fs::File::create(path)
+                    .with_context(|| format!("cannot write {}", path.display()))?;
+                self.file.insert(std::io::BufWriter::new(f))
+            }
+        };
+        file.write_all(text.as_bytes())
+            .and_then(|()| file.flush())
+            .with_context(|| format!("cannot write {}", path.display()))?;
+        Ok(())
+    }
+}
+
+impl Recorder for CommandsCsv {
+    fn start(&mut self, _start: &hvs_runtime::RunStart<'_>) -> Result<(), RecordError> {
+        self.write(COMMANDS_HEADER)
+    }
+
+    fn period(&mut self, view: &PeriodView<'_>) -> Result<(), RecordError> {
+        if let Some(p) = view.record {
+            let mut line = std::mem::take(&mut self.line);
+            line.clear();
+            commands_row(&mut line, p, self.dry_run);
+            let r = self.write(&line);
+            self.line = line;
+            r?;
+        }
+        Ok(())
+    }
 }
 
 /// Runs `hvs robot`.
@@ -134,10 +197,10 @@ pub fn run(args: &RobotArgs, out: &mut dyn Write) -> anyhow::Result<Outcome> {
     }
     prepare_dir(&dir, &ROBOT_FILES, args.force)?;
     let mut frames = match &args.frames {
-        Some(d) => Some(FrameWriter::create(d, args.force)?),
+        Some(d) => Some(FrameRecorder::new(FrameWriter::create(d, args.force)?)),
         None => None,
     };
-    let interrupt = super::interrupt_flag()?;
+    let interrupt = hvs_runtime::interrupt_flag()?;
     let arm = &loaded.config.arm;
     writeln!(
         out,
@@ -153,81 +216,78 @@ pub fn run(args: &RobotArgs, out: &mut dyn Write) -> anyhow::Result<Outcome> {
         dir.display()
     )?;
     let options = SessionOptions {
-        method: loaded.method,
+        law: loaded.method,
         dry_run: args.dry_run,
         speed_scale,
-        duration_s: args.duration,
-        keep_colour: frames.is_some() || args.rrd.is_some(),
+        duration_secs: args.duration,
     };
     let session = RobotSession::connect(&loaded, options, interrupt)?;
+    let info = session.info();
     #[cfg(feature = "rerun")]
     let mut recorder = match &args.rrd {
         Some(path) => {
             let title = format!("{} on the UR at {}", loaded.method, arm.ur);
-            let mut r = crate::rrd::RrdRecorder::create(path, args.force, &title)?;
-            r.start(session.world())?;
-            Some(r)
+            Some(crate::rrd::RrdRecorder::create(path, args.force, &title)?.for_robot(args.dry_run))
         }
         None => None,
     };
-    #[cfg(feature = "rerun")]
-    let mut rrd_error: Option<anyhow::Error> = None;
     let q = session.start_q();
     writeln!(
         out,
-        "  controller {}, joints [{}] rad; Ctrl-C stops the robot",
+        "  controller {}, joints [{}] rad{}; Ctrl-C stops the robot",
         session.controller(),
-        q.map(|x| format!("{x:.4}")).join(", ")
+        q.map(|x| format!("{x:.4}")).join(", "),
+        if info.twin {
+            ", a simulated twin beside it"
+        } else {
+            ", no simulator"
+        }
     )?;
     out.flush()?;
     let scenario = session.scenario().clone();
-    let bar = progress_bar(&scenario, "robot");
-    let mut frame_error = None;
-    let run = session.run(&mut |view| {
-        let s = view.sample;
-        let message = format!("t {:5.1} s  {:<9}", s.t, s.phase.name());
-        if bar.is_hidden() {
-            if view.index % 50 == 0 {
-                eprintln!("robot: {message}");
-            }
-        } else {
-            bar.set_position(view.index as u64 + 1);
-            bar.set_message(message);
-        }
-        if let Some(writer) = frames.as_mut()
-            && frame_error.is_none()
-            && let Err(e) = save_frame(writer, view)
-        {
-            frame_error = Some(e);
-        }
-        #[cfg(feature = "rerun")]
-        if let Some(r) = recorder.as_mut()
-            && rrd_error.is_none()
-            && let Err(e) = record_period(r, view)
-        {
-            rrd_error = Some(e);
-        }
-    });
-    bar.finish_and_clear();
-    write_run(&dir, &scenario, &run)?;
+    let mut progress = Progress::new(
+        progress_bar(crate::run::periods(&scenario), "robot"),
+        "robot",
+        false,
+    );
+    let summary_info = info.clone();
+    let mut files = RunFiles::new(&dir, &scenario, EpisodeOptions::new(loaded.method)).with_extra(
+        Box::new(move |end: &RunEnd<'_>| {
+            let mut extra = serde_json::Map::new();
+            extra.insert(
+                "robot".into(),
+                summary_of(
+                    &summary_info,
+                    &end.result.stop,
+                    end.periods,
+                    end.tracking,
+                    end.result.truth,
+                ),
+            );
+            extra
+        }),
+    );
+    let mut commands = CommandsCsv::new(&dir, args.dry_run);
+    let mut recorders: Vec<&mut dyn Recorder> = vec![&mut progress, &mut files, &mut commands];
+    if let Some(f) = frames.as_mut() {
+        recorders.push(f);
+    }
+    #[cfg(feature = "rerun")]
+    if let Some(r) = recorder.as_mut() {
+        recorders.push(r);
+    }
+    let run = session.run(&mut recorders);
+    progress.bar().finish_and_clear();
     let stop = &run.stop;
-    let ok = if run.dry_run {
+    let ok = if run.info.dry_run {
         stop.kind.is_clean()
     } else {
-        stop.kind == StopKind::Finished && crate::run::succeeded(&run.result)
-    };
-    #[cfg(feature = "rerun")]
-    let recorded = match recorder {
-        Some(r) => {
-            let outcome = format!("stopped at {:.2} s: {}", stop.t_s, stop.reason);
-            Some(r.finish_with(&outcome, ok, Some(stop.t_s)))
-        }
-        None => None,
+        succeeded(&run.result)
     };
     writeln!(
         out,
         "stopped at {:.2} s: {} ({:?}); arm and base commanded to zero {:.2} ms after",
-        stop.t_s, stop.reason, stop.kind, stop.detect_to_zero_ms
+        stop.t_secs, stop.reason, stop.kind, stop.detect_to_zero_ms
     )?;
     let r = &run.result;
     if r.converged {
@@ -262,50 +322,15 @@ pub fn run(args: &RobotArgs, out: &mut dyn Write) -> anyhow::Result<Outcome> {
             .map_or(String::new(), |f| format!("; {} frames", f.written()))
     )?;
     #[cfg(feature = "rerun")]
-    if let Some(recorded) = recorded {
-        // Closing the file fails first, else a period that could not be recorded.
-        let r = recorded
-            .and_then(|r| rrd_error.map_or(Ok(r), Err))
-            .context("recording the run")?;
-        writeln!(out, "  {r}")?;
+    if let Some(recorder) = recorder {
+        writeln!(out, "  {}", recorder.close().context("recording the run")?)?;
     }
-    if let Some(e) = frame_error {
-        return Err(e.context("saving the camera frames"));
+    if let Some(e) = run.record_error {
+        return Err(anyhow::anyhow!(e).context("writing the run's files"));
     }
     Ok(if ok {
         Outcome::Success
     } else {
         Outcome::Failed
     })
-}
-
-/// Records one period of `hvs robot`: the local world, the sample, the simulator's frame when
-/// one was exposed or the frame the loop took from another camera.
-#[cfg(feature = "rerun")]
-fn record_period(
-    r: &mut crate::rrd::RrdRecorder,
-    view: &super::PeriodView<'_>,
-) -> anyhow::Result<()> {
-    r.record_world(view.world)?;
-    r.record_sample(view.sample)?;
-    if view.exposed
-        && let Some(rgb) = view.rgb
-    {
-        r.record_rgb(rgb, view.sample.t)?;
-    }
-    if let Some(frame) = view.taken {
-        r.record_grey(&frame.image, frame.stamp_secs)?;
-    }
-    Ok(())
-}
-
-/// Saves the period's frame: the simulator's colour frame when one was exposed, else the frame
-/// the loop took from the camera (grey, stamped with its exposure time).
-fn save_frame(writer: &mut FrameWriter, view: &super::PeriodView<'_>) -> anyhow::Result<()> {
-    if let (true, Some(rgb)) = (view.exposed, view.rgb) {
-        writer.write(view.index, view.sample.t, rgb)?;
-    } else if let Some(frame) = view.taken {
-        writer.write_grey(view.index, frame.stamp_secs, &frame.image)?;
-    }
-    Ok(())
 }

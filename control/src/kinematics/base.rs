@@ -20,6 +20,29 @@ impl BasePose {
         Self { x, y, alpha }
     }
 
+    /// `self * other` for planar poses: `other` (a pose in frame `self`) in `self`'s parent
+    /// frame.
+    #[must_use]
+    pub fn compose(&self, other: &Self) -> Self {
+        let (s, c) = self.alpha.sin_cos();
+        Self::new(
+            self.x + c * other.x - s * other.y,
+            self.y + s * other.x + c * other.y,
+            self.alpha + other.alpha,
+        )
+    }
+
+    /// The inverse planar pose.
+    #[must_use]
+    pub fn inverse(&self) -> Self {
+        let (s, c) = self.alpha.sin_cos();
+        Self::new(
+            -c * self.x - s * self.y,
+            s * self.x - c * self.y,
+            -self.alpha,
+        )
+    }
+
     /// `world_from_base` (the paper's R of Eq. (14) and (x0, y0, 0)).
     pub fn world_from_base(&self) -> Isometry3<f64> {
         Isometry3::from_parts(
@@ -72,6 +95,20 @@ impl BasePose {
 mod tests {
     use super::*;
     use approx::assert_relative_eq;
+
+    #[test]
+    fn planar_poses_compose_and_invert() {
+        let a = BasePose::new(1.0, -2.0, 0.7);
+        let b = BasePose::new(0.3, 0.4, -0.2);
+        let back = a.inverse().compose(&a.compose(&b));
+        assert_relative_eq!(back.x, b.x, epsilon = 1e-12);
+        assert_relative_eq!(back.y, b.y, epsilon = 1e-12);
+        assert_relative_eq!(back.alpha, b.alpha, epsilon = 1e-12);
+        // A quarter turn maps x onto y.
+        let q = BasePose::new(0.0, 0.0, std::f64::consts::FRAC_PI_2).compose(&b);
+        assert_relative_eq!(q.x, -0.4, epsilon = 1e-12);
+        assert_relative_eq!(q.y, 0.3, epsilon = 1e-12);
+    }
 
     #[test]
     fn integrate_matches_many_small_euler_steps() {

@@ -8,6 +8,7 @@ pub use pose::{PlanarPose, PoseSettings, solve_planar_pose};
 pub use tracker::{MarkerTracker, Search, TrackerConfig};
 
 pub mod homography;
+pub mod synthetic;
 
 mod candidates;
 mod detector;

@@ -1,10 +1,11 @@
 //! `free_camera` against ViSP 3.5's vpServo + vpSimulatorCamera on the same runs.
 //! Data: control/tests/reference/visp_servo_camera.json, made by visp_servo_camera.cpp.
 
-use hvs_control::free_camera::{CameraLaw, FreeCameraServo};
+use hvs_control::free_camera::FreeCameraServo;
 use hvs_control::gain::{AdaptiveGain, Gain};
 use hvs_control::ibvs::Ibvs;
 use hvs_control::interaction::InteractionMatrixMode;
+use hvs_control::law::ServoLaw;
 use nalgebra::{Isometry3, Translation3, UnitQuaternion, Vector3};
 
 use crate::{json_rows, load, num, rows_of, vector};
@@ -33,7 +34,7 @@ fn free_camera_ibvs_matches_visp_iteration_by_iteration() {
             Gain::Constant(0.5)
         };
         let servo = FreeCameraServo {
-            law: CameraLaw::Ibvs(Ibvs {
+            law: ServoLaw::Ibvs(Ibvs {
                 gain,
                 interaction: mode,
                 ..Ibvs::default()
@@ -97,11 +98,11 @@ fn free_camera_pbvs_and_hybrid_converge() {
             .fold(0.0, f64::max)
     };
     for law in [
-        CameraLaw::Pbvs(hvs_control::pbvs::Pbvs {
+        ServoLaw::Pbvs(hvs_control::pbvs::Pbvs {
             gain: Gain::Constant(0.5),
             ..Default::default()
         }),
-        CameraLaw::Hybrid {
+        ServoLaw::Hybrid {
             pbvs: hvs_control::pbvs::Pbvs {
                 gain: Gain::Constant(0.25),
                 ..Default::default()
@@ -125,7 +126,7 @@ fn free_camera_pbvs_and_hybrid_converge() {
         // PBVS moves the camera centre along the straight line to the goal's in continuous time;
         // each step integrates a constant body twist (a screw), which bends the path by about
         // |v||ω|dt²/2, so the deviation must shrink with dt.
-        if matches!(law, CameraLaw::Pbvs(_)) {
+        if matches!(law, ServoLaw::Pbvs(_)) {
             let (coarse, fine) = (off_line(&run), off_line(&servo(0.004).run(&start, &goal)));
             eprintln!(
                 "PBVS off the straight line: {coarse:.2e} m at dt 0.04 s, {fine:.2e} m at dt 0.004 s"

@@ -10,7 +10,7 @@ use hvs_control::saturation::VelocityLimits;
 use hvs_control::servo_loop::{ServoConfig, ServoLoop, ServoTarget, StepStatus};
 use hvs_control::vision::MarkerModel;
 use image::GrayImage;
-use nalgebra::{Isometry3, Point3, Translation3, UnitQuaternion, Vector2, Vector3};
+use nalgebra::{Isometry3, Translation3, UnitQuaternion, Vector3};
 
 const GOAL_Q: [f64; 6] = hvs_assets::PAPER_GOAL_JOINTS;
 
@@ -33,49 +33,21 @@ impl Camera for SyntheticCamera {
     }
 
     fn latest_frame(&mut self) -> hvs_control::Result<Option<Frame>> {
-        let mut img = GrayImage::from_pixel(self.k.width, self.k.height, image::Luma([225]));
-        if self.visible {
-            for s in 0..4 {
-                let c = self.marker.square_corners(s).map(|p| {
-                    self.k
-                        .project(&(self.camera_from_marker * Point3::new(p.x, p.y, 0.0)))
-                });
-                let (lo, hi) = c
-                    .iter()
-                    .fold((c[0], c[0]), |(l, h), p| (l.inf(p), h.sup(p)));
-                let inside = |p: Vector2<f64>| {
-                    (0..4).all(|i| {
-                        let (a, b) = (c[i], c[(i + 1) % 4]);
-                        (b - a).x * (p - a).y - (b - a).y * (p - a).x >= 0.0
-                    })
-                };
-                for y in (lo.y.floor().max(0.0) as u32)
-                    ..=(hi.y.ceil().min(f64::from(self.k.height - 1)) as u32)
-                {
-                    for x in (lo.x.floor().max(0.0) as u32)
-                        ..=(hi.x.ceil().min(f64::from(self.k.width - 1)) as u32)
-                    {
-                        let mut n = 0;
-                        for sy in 0..4 {
-                            for sx in 0..4 {
-                                let p = Vector2::new(
-                                    f64::from(x) - 0.375 + 0.25 * f64::from(sx),
-                                    f64::from(y) - 0.375 + 0.25 * f64::from(sy),
-                                );
-                                n += u32::from(inside(p));
-                            }
-                        }
-                        let v = 225 - (205 * n / 16) as u8;
-                        img.put_pixel(x, y, image::Luma([v]));
-                    }
-                }
-            }
-        }
+        let img = if self.visible {
+            hvs_control::vision::synthetic::marker_view(
+                &self.k,
+                &self.marker,
+                &self.camera_from_marker,
+            )
+        } else {
+            GrayImage::from_pixel(self.k.width, self.k.height, image::Luma([225]))
+        };
         self.sequence += 1;
         Ok(Some(Frame {
             stamp_secs: self.stamp,
             sequence: self.sequence,
             image: img,
+            colour: None,
         }))
     }
 }

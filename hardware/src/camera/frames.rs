@@ -81,6 +81,8 @@ pub struct FramesCamera {
     next: usize,
     /// Frames skipped because a newer one was due.
     skipped: usize,
+    /// The playback time of the newest frame handed out (s).
+    newest_secs: Option<f64>,
 }
 
 impl FramesCamera {
@@ -96,6 +98,7 @@ impl FramesCamera {
             clock,
             next: 0,
             skipped: 0,
+            newest_secs: None,
         })
     }
 
@@ -181,10 +184,12 @@ impl FramesCamera {
                 ),
             });
         }
+        self.newest_secs = Some(entry.offset_s);
         Ok(Some(Frame {
             stamp_secs: entry.offset_s,
             sequence: index as u64,
             image,
+            colour: None,
         }))
     }
 }
@@ -198,13 +203,40 @@ impl Camera for FramesCamera {
         self.distortion
     }
 
+    /// The newest frame due on the playback clock; after the last one, a fault of kind
+    /// [`hvs_control::FaultKind::Ended`].
     fn latest_frame(&mut self) -> hvs_control::Result<Option<Frame>> {
         let elapsed = self.clock.elapsed().as_secs_f64();
-        self.frame_at(elapsed)
-            .map_err(|e| hvs_control::Error::Device {
-                device: "frames camera".into(),
-                message: e.to_string(),
-            })
+        self.frame_at(elapsed).map_err(|e| {
+            let kind = match e {
+                FramesError::Ended { .. } => hvs_control::FaultKind::Ended,
+                _ => hvs_control::FaultKind::Other,
+            };
+            hvs_control::DeviceFault::new(
+                hvs_control::DeviceKind::Camera,
+                kind,
+                "recorded frames",
+                e.to_string(),
+            )
+            .into()
+        })
+    }
+
+    fn driver(&self) -> String {
+        format!("recorded frames {}", self.dir.display())
+    }
+
+    /// Since the newest frame handed out was due.
+    fn newest_frame_age_secs(&self, now_secs: f64) -> Option<f64> {
+        self.newest_secs.map(|t| now_secs - t)
+    }
+
+    /// Playback starts again from `epoch`.
+    fn set_epoch(&mut self, epoch: Instant) {
+        self.clock = epoch;
+        self.next = 0;
+        self.skipped = 0;
+        self.newest_secs = None;
     }
 }
 
@@ -411,7 +443,7 @@ mod tests {
         let mut camera = FramesCamera::open(&dir, intrinsics(8, 6), Instant::now()).unwrap();
         let garbage = camera.latest_frame().unwrap_err().to_string();
         assert!(
-            garbage.contains("frames camera: frame") && garbage.contains("frame_000000.png"),
+            garbage.starts_with("recorded frames: ") && garbage.contains("frame_000000.png"),
             "{garbage}"
         );
         std::fs::remove_dir_all(dir).unwrap();

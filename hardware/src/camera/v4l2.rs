@@ -187,6 +187,8 @@ pub struct V4l2Camera {
     distortion: Option<Distortion>,
     /// CLOCK_MONOTONIC (s) at the session clock's zero.
     monotonic_at_zero: f64,
+    /// The capture time of the newest frame read (s, session clock).
+    newest_stamp_secs: Option<f64>,
     /// Frames dequeued but older than a newer one in the same call.
     dropped: u64,
 }
@@ -262,6 +264,7 @@ impl V4l2Camera {
             intrinsics,
             distortion: None,
             monotonic_at_zero: monotonic_now() - clock.elapsed().as_secs_f64(),
+            newest_stamp_secs: None,
             dropped: 0,
         };
         camera.start(config)?;
@@ -283,6 +286,7 @@ impl V4l2Camera {
     /// Stamps the frames from now on on the session clock that started at `clock`.
     pub fn set_clock(&mut self, clock: Instant) {
         self.monotonic_at_zero = monotonic_now() - clock.elapsed().as_secs_f64();
+        self.newest_stamp_secs = None;
     }
 
     /// Frames the driver delivered that were replaced by a newer one before the loop read them.
@@ -453,6 +457,7 @@ impl V4l2Camera {
             stamp_secs,
             sequence: u64::from(buffer.sequence),
             image,
+            colour: None,
         }))
     }
 
@@ -508,11 +513,33 @@ impl Camera for V4l2Camera {
         self.distortion
     }
 
+    /// The newest frame the driver has (read from it now), `None` when none is new.
     fn latest_frame(&mut self) -> hvs_control::Result<Option<Frame>> {
-        self.read().map_err(|e| hvs_control::Error::Device {
-            device: "v4l2 camera".into(),
-            message: e.to_string(),
-        })
+        let frame = self.read().map_err(|e| {
+            hvs_control::DeviceFault::new(
+                hvs_control::DeviceKind::Camera,
+                hvs_control::FaultKind::Other,
+                "V4L2 camera",
+                e.to_string(),
+            )
+        })?;
+        if let Some(f) = &frame {
+            self.newest_stamp_secs = Some(f.stamp_secs);
+        }
+        Ok(frame)
+    }
+
+    /// Since the newest frame read was captured.
+    fn newest_frame_age_secs(&self, now_secs: f64) -> Option<f64> {
+        self.newest_stamp_secs.map(|t| now_secs - t)
+    }
+
+    fn set_epoch(&mut self, epoch: Instant) {
+        self.set_clock(epoch);
+    }
+
+    fn driver(&self) -> String {
+        format!("V4L2 camera {}", self.device.display())
     }
 }
 

@@ -20,3 +20,4 @@ mod controller;
 mod rtde_session;
 mod secondary_server;
 mod server;
+mod shared;

@@ -14,7 +14,7 @@ use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::{Arc, Mutex, MutexGuard, PoisonError};
 use std::time::{Duration, Instant};
 
-use super::server::Shared;
+use super::shared::Shared;
 use crate::rtde::{
     ClientMessage, ControllerMessage, FieldType, Fill, PROTOCOL_VERSION, PackageBuffer, RawPackage,
     Recipe, SetupReply, WarningLevel, input_type, output_type,

@@ -7,7 +7,7 @@ use std::sync::Arc;
 use std::sync::atomic::Ordering;
 use std::time::{Duration, Instant};
 
-use super::server::Shared;
+use super::shared::Shared;
 
 /// Longest script text kept while waiting for its end (bytes).
 const MAX_SCRIPT_LEN: usize = 1 << 20;

@@ -16,11 +16,10 @@
 //! # Ok::<(), hvs_hardware::Error>(())
 //! ```
 
-use std::collections::HashMap;
 use std::f64::consts::FRAC_PI_2;
 use std::net::{IpAddr, Ipv4Addr, Shutdown, SocketAddr, TcpListener, TcpStream};
-use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
-use std::sync::{Arc, Mutex, MutexGuard, PoisonError};
+use std::sync::Arc;
+use std::sync::atomic::Ordering;
 use std::thread::JoinHandle;
 use std::time::{Duration, Instant};
 
@@ -30,6 +29,7 @@ use super::arm::{ArmReading, EmulatedArm, KinematicArm};
 use super::controller::{Controller, EmulatorEvent};
 use super::rtde_session::Session;
 use super::secondary_server;
+use super::shared::Shared;
 use crate::error::{Error, Result};
 use crate::rtde::ControllerVersion;
 use crate::ur::{RobotMode, RuntimeState, SafetyMode};
@@ -87,27 +87,6 @@ impl EmulatorConfig {
 impl Default for EmulatorConfig {
     fn default() -> Self {
         Self::e_series()
-    }
-}
-
-/// State shared by the emulator's threads.
-pub(crate) struct Shared {
-    controller: Mutex<Controller>,
-    pub stop: AtomicBool,
-    pub refuse_protocol: bool,
-    sessions: Mutex<HashMap<u64, TcpStream>>,
-    next_session: AtomicU64,
-}
-
-impl Shared {
-    pub fn lock(&self) -> MutexGuard<'_, Controller> {
-        self.controller
-            .lock()
-            .unwrap_or_else(PoisonError::into_inner)
-    }
-
-    fn sessions(&self) -> MutexGuard<'_, HashMap<u64, TcpStream>> {
-        self.sessions.lock().unwrap_or_else(PoisonError::into_inner)
     }
 }
 
@@ -204,20 +183,14 @@ impl UrEmulator {
         let controller =
             Controller::new(config.version, arm, chain, config.program_stop_deceleration);
         let rate_hz = controller.rate_hz;
-        let shared = Arc::new(Shared {
-            controller: Mutex::new(controller),
-            stop: AtomicBool::new(false),
-            refuse_protocol: config.refuse_protocol,
-            sessions: Mutex::new(HashMap::new()),
-            next_session: AtomicU64::new(1),
-        });
+        let shared = Arc::new(Shared::new(controller, config.refuse_protocol));
         let mut threads = Vec::new();
         let s = shared.clone();
         threads.push(spawn("emulator-cycle", move || cycle_loop(&s, rate_hz))?);
         let s = shared.clone();
         threads.push(spawn("emulator-rtde", move || {
             accept_loop(&rtde, &s, |stream, shared| {
-                let id = shared.next_session.fetch_add(1, Ordering::SeqCst);
+                let id = shared.next_session_id();
                 if let Ok(clone) = stream.try_clone() {
                     shared.sessions().insert(id, clone);
                 }

@@ -111,8 +111,9 @@ struct Shared {
 /// - A zero Twist also goes out on [`RosBase::stop`], a non-finite command, no command for
 ///   `command_timeout_secs` after a moving one, and drop.
 ///
-/// Through [`MobileBase`] every fault is `hvs_control::Error::Device { device: "ros2 base" }`
-/// (non-finite commands `NonFinite`); [`RosBase::last_fault`] keeps the structured error.
+/// Through [`MobileBase`] every fault is a [`hvs_control::Error::Device`] of the base (its
+/// kind from the driver's error: stale, connection lost, non-finite, ...);
+/// [`RosBase::last_fault`] keeps the driver's structured error.
 ///
 /// # Example
 ///
@@ -377,13 +378,7 @@ impl Drop for RosBase {
 }
 
 fn to_control(e: &Error) -> hvs_control::Error {
-    match e {
-        Error::NonFinite { what, .. } => hvs_control::Error::NonFinite { what },
-        other => hvs_control::Error::Device {
-            device: "ros2 base".into(),
-            message: other.to_string(),
-        },
-    }
+    e.fault(hvs_control::DeviceKind::Base, "ROS 2 base")
 }
 
 impl MobileBase for RosBase {
@@ -393,6 +388,14 @@ impl MobileBase for RosBase {
 
     fn command_base_velocity(&mut self, v: f64, omega: f64) -> hvs_control::Result<()> {
         self.command(v, omega).map_err(|e| to_control(&e))
+    }
+
+    fn stop_base(&mut self) -> hvs_control::Result<()> {
+        self.stop().map_err(|e| to_control(&e))
+    }
+
+    fn messages_received(&self) -> Option<u64> {
+        Some(self.odometry_received())
     }
 }
 

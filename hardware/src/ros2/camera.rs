@@ -95,8 +95,13 @@ struct State {
 /// once as an error, even when good frames came after it; a frame older than `stale_after_secs` (by arrival), or none at all by
 /// then, is an error until a fresh one comes.
 ///
-/// Through [`Camera`] the errors are `hvs_control::Error::Device { device: "ros2 camera" }`.
+/// Through [`Camera`] the errors are [`hvs_control::Error::Device`] faults of the camera, and the
+/// frames' stamps are the header stamps (system time, as ROS drivers stamp) less the system
+/// time at [`Camera::set_epoch`]'s origin (none set: the header stamps as they are); a frame's
+/// age ([`Camera::newest_frame_age_secs`]) is the time since it arrived.
 pub struct RosCamera {
+    /// The system time (s since the Unix epoch) of [`Camera::set_epoch`]'s origin.
+    epoch_unix_secs: f64,
     state: Arc<Mutex<State>>,
     topic: String,
     intrinsics: Intrinsics,
@@ -131,6 +136,7 @@ fn frame_of(msg: &Image, sequence: u64, intrinsics: &Intrinsics) -> Result<Frame
         stamp_secs: msg.header.stamp.as_secs(),
         sequence,
         image,
+        colour: None,
     })
 }
 
@@ -184,6 +190,7 @@ impl RosCamera {
             },
         )?;
         Ok(Self {
+            epoch_unix_secs: 0.0,
             state,
             topic: listener.topic().to_owned(),
             intrinsics: config.intrinsics,
@@ -308,10 +315,24 @@ impl Camera for RosCamera {
     }
 
     fn latest_frame(&mut self) -> hvs_control::Result<Option<Frame>> {
-        RosCamera::latest_frame(self).map_err(|e| hvs_control::Error::Device {
-            device: "ros2 camera".into(),
-            message: e.to_string(),
-        })
+        let frame = RosCamera::latest_frame(self)
+            .map_err(|e| e.fault(hvs_control::DeviceKind::Camera, "ROS 2 camera"))?;
+        Ok(frame.map(|mut f| {
+            f.stamp_secs -= self.epoch_unix_secs;
+            f
+        }))
+    }
+
+    fn newest_frame_age_secs(&self, _now_secs: f64) -> Option<f64> {
+        self.newest_age().map(|a| a.as_secs_f64())
+    }
+
+    fn set_epoch(&mut self, epoch: Instant) {
+        self.epoch_unix_secs = crate::ros2::msg::unix_time_secs() - epoch.elapsed().as_secs_f64();
+    }
+
+    fn driver(&self) -> String {
+        format!("ROS 2 camera {}", self.topic)
     }
 }
 

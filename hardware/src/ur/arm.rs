@@ -24,8 +24,9 @@ use std::sync::{Arc, Mutex, MutexGuard, PoisonError};
 use std::thread::JoinHandle;
 use std::time::{Duration, Instant};
 
+use hvs_control::DeviceKind;
 use hvs_control::kinematics::{ARM_DOF, ArmJoints, SerialChain};
-use hvs_control::robot::{Arm, JointState};
+use hvs_control::robot::{Arm, JointState, SentCommand};
 
 use super::program::{
     ACCELERATION_REGISTER, FIRST_SPEED_REGISTER, MAX_ACCELERATION, MODE_REGISTER, MODE_SPEEDJ,
@@ -311,17 +312,28 @@ impl StopHandle {
 
 /// A UR arm driven by joint speeds through RTDE and the hvs control program.
 ///
-/// Implements [`Arm`]: `joint_state` reads `actual_q`/`actual_qd` stamped with the
-/// controller's clock; `command_joint_velocities` sends `speedj` speeds. Both run every
-/// safety check first (see the module docs); the structured error of the last failure is
-/// kept in [`UrArm::last_fault`].
+/// Implements [`Arm`]: `joint_state` reads `actual_q`/`actual_qd` stamped with the time the
+/// package arrived (s since [`Arm::set_epoch`], by default since the connection);
+/// `command_joint_velocities` sends `speedj` speeds; `stop_arm` sends the program's stop
+/// (`stopj`); `confirm_command` waits for the program's echo of the command's sequence number.
+/// Every call runs the safety checks first (see the module docs; in a read-only connection the
+/// connection and the state's age only, no program runs); faults come back as
+/// [`hvs_control::Error::Device`] of the arm, and the last one, structured, in
+/// [`UrArm::last_fault`].
 #[derive(Debug)]
 pub struct UrArm {
     inner: Arc<Inner>,
     keeper: Option<JoinHandle<()>>,
     config: UrArmConfig,
     last_fault: Mutex<Option<Error>>,
+    /// The time origin of the joint states' stamps.
+    epoch: Instant,
+    /// The last motion command sent.
+    last_sent: Option<SentCommand>,
 }
+
+/// The driver's name in faults.
+const DRIVER: &str = "UR arm";
 
 /// The input recipe: sequence, mode, acceleration, six speeds.
 fn input_names() -> Vec<String> {
@@ -389,6 +401,8 @@ impl UrArm {
             keeper: Some(keeper),
             config,
             last_fault: Mutex::new(None),
+            epoch: Instant::now(),
+            last_sent: None,
         };
         arm.inner
             .stream
@@ -464,6 +478,23 @@ impl UrArm {
         ArmState::from_sample(self.inner.stream.latest()?.as_ref())
     }
 
+    /// The checks of a run: [`UrArm::check`], or in a read-only connection (no program runs)
+    /// the connection and the state's age only.
+    pub fn checked_state(&self) -> Result<ArmState> {
+        if !self.config.read_only {
+            return self.check();
+        }
+        let state = self.state()?;
+        let age = state.received_at.elapsed();
+        if age > self.config.stale_after {
+            return Err(Error::StaleState {
+                age_ms: age.as_secs_f64() * 1e3,
+                limit_ms: self.config.stale_after.as_secs_f64() * 1e3,
+            });
+        }
+        Ok(state)
+    }
+
     /// Every safety check: connection, keep-alive, staleness, safety mode, robot mode,
     /// program. Returns the state when the arm can follow commands.
     pub fn check(&self) -> Result<ArmState> {
@@ -513,8 +544,14 @@ impl UrArm {
         c.speeds = report.sent;
         c.commanded_at = Instant::now();
         let sent = self.inner.send(&mut c);
+        let sequence = c.sequence;
         drop(c);
         sent.map_err(|e| self.remember(e))?;
+        self.last_sent = Some(SentCommand {
+            velocities: ArmJoints::from(report.sent),
+            at: Instant::now(),
+            sequence: Some(i64::from(sequence)),
+        });
         Ok(report)
     }
 
@@ -597,21 +634,16 @@ impl Drop for UrArm {
     }
 }
 
-fn to_control(e: &Error) -> hvs_control::Error {
-    match e {
-        Error::NonFinite { what, .. } => hvs_control::Error::NonFinite { what },
-        other => hvs_control::Error::Device {
-            device: "ur arm".into(),
-            message: other.to_string(),
-        },
-    }
-}
-
 impl Arm for UrArm {
     fn joint_state(&self) -> hvs_control::Result<JointState> {
-        let state = self.check().map_err(|e| to_control(&self.remember(e)))?;
+        let state = self
+            .checked_state()
+            .map_err(|e| self.remember(e).fault(DeviceKind::Arm, DRIVER))?;
         Ok(JointState {
-            stamp_secs: state.timestamp_secs,
+            stamp_secs: state
+                .received_at
+                .saturating_duration_since(self.epoch)
+                .as_secs_f64(),
             positions: ArmJoints::from(state.actual_q),
             velocities: ArmJoints::from(state.actual_qd),
         })
@@ -622,7 +654,47 @@ impl Arm for UrArm {
         qd.copy_from_slice(velocities.as_slice());
         self.command_speeds(&qd)
             .map(|_| ())
-            .map_err(|e| to_control(&e))
+            .map_err(|e| e.fault(DeviceKind::Arm, DRIVER))
+    }
+
+    fn stop_arm(&mut self) -> hvs_control::Result<()> {
+        self.stop().map_err(|e| e.fault(DeviceKind::Arm, DRIVER))
+    }
+
+    fn stop_handle(&self) -> Option<hvs_control::robot::StopHandle> {
+        let handle = UrArm::stop_handle(self);
+        Some(Arc::new(move || handle.stop()))
+    }
+
+    fn last_sent(&self) -> Option<SentCommand> {
+        self.last_sent
+    }
+
+    /// Waits for the first state in which the control program reports the last command's
+    /// sequence number taken; no state within `timeout` is a stale arm state.
+    fn confirm_command(&mut self, timeout: Duration) -> hvs_control::Result<Option<Instant>> {
+        let Some(sequence) = self.last_sent.and_then(|s| s.sequence) else {
+            return Ok(None);
+        };
+        let sequence = i32::try_from(sequence).unwrap_or(i32::MAX);
+        match self.wait_for_sequence(sequence, timeout) {
+            Ok(state) => Ok(Some(state.received_at)),
+            Err(Error::ReadTimeout { .. }) => Err(hvs_control::DeviceFault::new(
+                DeviceKind::Arm,
+                hvs_control::FaultKind::Stale,
+                DRIVER,
+                format!(
+                    "no state within {:.0} ms of command {sequence}",
+                    timeout.as_secs_f64() * 1e3
+                ),
+            )
+            .into()),
+            Err(e) => Err(self.remember(e).fault(DeviceKind::Arm, DRIVER)),
+        }
+    }
+
+    fn set_epoch(&mut self, epoch: Instant) {
+        self.epoch = epoch;
     }
 }
 

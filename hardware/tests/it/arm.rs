@@ -98,7 +98,12 @@ fn the_arm_trait_drives_it_with_limits_and_refuses_non_finite_commands() {
     qd[2] = f64::NAN;
     let err = a.command_joint_velocities(&qd).unwrap_err();
     assert!(
-        matches!(err, hvs_control::Error::NonFinite { .. }),
+        matches!(
+            &err,
+            hvs_control::Error::Device(f)
+                if f.device == hvs_control::DeviceKind::Arm
+                    && f.kind == hvs_control::FaultKind::NonFinite
+        ),
         "{err:?}"
     );
     assert!(matches!(

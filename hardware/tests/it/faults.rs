@@ -222,10 +222,18 @@ fn protective_and_emergency_stops_are_reported_and_commands_refused() {
             .is_some(),
         "the arm did not stop"
     );
-    // Through the Arm trait, the same fault as hvs_control::Error::Device.
+    // Through the Arm trait, the same fault, structured: the arm's, a protective stop.
     let dyn_arm: &dyn hvs_control::robot::Arm = &arm;
     let err = dyn_arm.joint_state().unwrap_err();
-    assert!(matches!(err, hvs_control::Error::Device { .. }), "{err:?}");
+    assert!(
+        matches!(
+            &err,
+            hvs_control::Error::Device(f)
+                if f.device == hvs_control::DeviceKind::Arm
+                    && f.kind == hvs_control::FaultKind::ProtectiveStop
+        ),
+        "{err:?}"
+    );
     println!("protective stop through the Arm trait: {err}");
 
     for mode in [

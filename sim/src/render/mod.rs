@@ -6,12 +6,12 @@
 //!   per body in its own frame, [`BodyMesh`], for viewers).
 //! - [`projection`]: the OpenCV pinhole model as a clip-space matrix.
 
-pub use gpu::{
-    FrameInputs, Readback, RenderError, RenderedFrame, Renderer, SCENE_WGSL, Vertex, projection,
-};
+pub use error::RenderError;
+pub use gpu::{FrameInputs, Readback, RenderedFrame, Renderer, SCENE_WGSL, Vertex, projection};
 pub use lens::Lens;
 pub use scene::{BodyMesh, MARKER_LEVELS, SceneGeometry};
 
+mod error;
 mod gpu;
 mod lens;
 mod readback;

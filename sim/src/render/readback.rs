@@ -1,6 +1,6 @@
 //! Off-screen render targets and their readback, with the padded row layout wgpu requires.
 
-use super::gpu::RenderError;
+use super::error::RenderError;
 
 /// An off-screen target and the buffer it is read back through, with the padded row layout
 /// wgpu requires (rows of `COPY_BYTES_PER_ROW_ALIGNMENT` = 256 bytes).

@@ -19,9 +19,9 @@ use hvs_control::vision::MarkerModel;
 use nalgebra::Point3;
 use serde::{Deserialize, Serialize};
 
+use super::Scenario;
 use crate::error::Result;
 use crate::noise::Noise;
-use crate::scenario::Scenario;
 
 /// One distribution, as written in the scenario file.
 #[derive(Debug, Clone, PartialEq, Default, Deserialize)]

@@ -1,0 +1,383 @@
+//! The composition root of `hvs robot` and `hvs calibrate collect`: each section of robot.toml
+//! becomes a device, behind hvs-control's traits, and together they are the runtime's [`Rig`].
+//!
+//! A device that is `"sim"` is the simulated twin's ([`hvs_sim::Simulation::twin`]: the
+//! scene's world whose arm mirrors the real arm's measured joints, and whose base mirrors a
+//! real base's odometry); the twin is made only when a device is simulated or `[twin]` asks for
+//! one, and it renders only for a simulated camera, so a robot whose devices are all real runs
+//! no simulator and needs no graphics adapter.
+//!
+//! To add a source: write its driver (hvs-hardware), add its variant to the section's source in
+//! [`super::config`], and one arm in the section's function below ([`arm`], [`base`],
+//! [`camera`], [`gripper`]).
+
+use std::time::{Duration, Instant};
+
+use anyhow::{Context, bail};
+use hvs_control::kinematics::{ARM_DOF, ArmJoints, MobileManipulator};
+use hvs_control::robot::{Arm, Camera, Gripper, MobileBase};
+use hvs_hardware::ros2::{BaseConfig, CameraConfig, NodeConfig, RosBase, RosCamera, RosNode};
+use hvs_hardware::ur::{UrArm, UrArmConfig};
+use hvs_runtime::{DryRun, JointLimitGuard, Rig, TruthSource};
+use hvs_sim::{Mirror, Scenario, SimHandle, Simulation};
+
+use super::config::{self, BaseSource, CameraSource, GripperSource, LoadedConfig, RobotConfig};
+
+/// How long the devices may take to send their first message (DDS discovery, a camera's
+/// start) (s).
+const FIRST_MESSAGE_S: f64 = 5.0;
+
+/// How the devices are connected.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ConnectOptions {
+    /// Read-only: nothing that moves the robot is sent (no program is uploaded to the UR).
+    pub dry_run: bool,
+    /// Every joint speed limit times this, in (0, 1].
+    pub speed_scale: f64,
+}
+
+/// The robot of a robot.toml, connected.
+pub struct Connected {
+    /// The devices (the arm guarded, and in a dry run read-only).
+    pub rig: Rig,
+    /// The twin, when there is one.
+    pub twin: Option<SimHandle>,
+    /// The scene (its start joints the arm's).
+    pub scenario: Scenario,
+    /// The robot's kinematic model (the URDF's).
+    pub model: MobileManipulator,
+    /// The arm's controller, for people (`"UR 5.11.6"`).
+    pub controller: String,
+    /// The joints the arm was at when connected (rad).
+    pub start_q: [f64; ARM_DOF],
+    /// The arm's joint speed limits as connected (rad/s).
+    pub joint_speed_limits: [f64; ARM_DOF],
+    /// The arm's address, for messages.
+    pub arm_address: String,
+    /// The joint-limit guard's settings.
+    pub guard: GuardSettings,
+    /// Whether the base is a real one (over ROS 2).
+    pub real_base: bool,
+}
+
+impl std::fmt::Debug for Connected {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("Connected")
+            .field("rig", &self.rig)
+            .field("controller", &self.controller)
+            .finish_non_exhaustive()
+    }
+}
+
+/// Whether robot.toml asks for a simulated twin: a device is `"sim"`, or `[twin] enabled`.
+pub fn needs_twin(c: &RobotConfig) -> bool {
+    c.base.source == BaseSource::Sim
+        || c.camera.source == CameraSource::Sim
+        || c.gripper.source == GripperSource::Sim
+        || c.twin.enabled
+}
+
+/// Connects every device of `loaded`: the arm first (its joints are the scene's start), the
+/// twin when one is needed, then the base, the camera and the gripper. Any failure is a clear
+/// error naming the device; nothing has moved.
+pub fn connect(loaded: &LoadedConfig, options: ConnectOptions) -> anyhow::Result<Connected> {
+    let c = &loaded.config;
+    let model = hvs_sim::robot_model()?;
+    let (ur, q0, address) = ur_arm(c, &model, options)?;
+    let guard = joint_guard(c, &model);
+    let mut scenario = loaded.scenario.clone();
+    scenario.robot.joints = q0;
+    let twin = if needs_twin(c) {
+        let mirror = Mirror {
+            arm: true,
+            base: c.base.source != BaseSource::Sim,
+        };
+        let sim = Simulation::twin(&scenario, mirror, c.camera.source == CameraSource::Sim)
+            .context("the simulated twin")?;
+        Some(sim.shared())
+    } else {
+        None
+    };
+    let controller = ur.controller_version().to_string();
+    let joint_speed_limits = ur.config().joint_speed_limits;
+    let arm = arm(ur, &guard, options.dry_run);
+    let rig = Rig {
+        arm,
+        base: base(c, twin.as_ref(), options.dry_run)?,
+        gripper: gripper(c, twin.as_ref(), options.dry_run),
+        camera: camera(c, &scenario, twin.as_ref(), options.dry_run)?,
+        plant: twin.as_ref().map(|t| t.plant(TruthSource::Twin)),
+        model: model.clone(),
+        start_base: scenario.base(),
+    };
+    Ok(Connected {
+        rig,
+        twin,
+        scenario,
+        model,
+        controller,
+        start_q: q0,
+        joint_speed_limits,
+        arm_address: address,
+        guard,
+        real_base: c.base.source != BaseSource::Sim,
+    })
+}
+
+/// Connects to the UR of `c` (read-only in a dry run: no program is uploaded), every joint
+/// speed limit times `speed_scale`; returns the arm, its joints and its address. A joint
+/// reading that is not finite, or outside the guard's limits, is refused.
+fn ur_arm(
+    c: &RobotConfig,
+    model: &MobileManipulator,
+    options: ConnectOptions,
+) -> anyhow::Result<(UrArm, [f64; ARM_DOF], String)> {
+    let mut arm_config = UrArmConfig::new(c.arm.ur.clone()).with_limits_from(model.arm())?;
+    arm_config.rtde_port = c.arm.rtde_port;
+    arm_config.secondary_port = c.arm.secondary_port;
+    arm_config.watchdog_hz = c.arm.watchdog_hz;
+    arm_config.stale_after = Duration::from_secs_f64(c.safety.stale_state_s);
+    arm_config.read_only = options.dry_run;
+    for limit in &mut arm_config.joint_speed_limits {
+        *limit *= options.speed_scale;
+    }
+    arm_config.validate()?;
+    let addr = format!("{}:{}", c.arm.ur, c.arm.rtde_port);
+    let arm = UrArm::connect(arm_config).map_err(|e| anyhow::anyhow!("UR arm at {addr}: {e}"))?;
+    let state = arm
+        .state()
+        .map_err(|e| anyhow::anyhow!("UR arm at {addr}: {e}"))?;
+    if let Some(j) = state.actual_q.iter().position(|x| !x.is_finite()) {
+        bail!(
+            "UR arm at {addr}: joint {} reported at {}",
+            j + 1,
+            state.actual_q[j]
+        );
+    }
+    let check = joint_guard(c, model).guard(hvs_control::robot::DummyRobot::new(
+        Default::default(),
+        ArmJoints::zeros(),
+    ));
+    if let Some(why) = check.check_start(&ArmJoints::from(state.actual_q)) {
+        bail!("UR arm at {addr}: {why}");
+    }
+    Ok((arm, state.actual_q, addr))
+}
+
+/// What the joint-limit guard keeps the arm inside.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct GuardSettings {
+    /// `[lower, upper]` of each joint (rad).
+    pub limits: [[f64; 2]; ARM_DOF],
+    /// How close to a limit a joint may come (rad).
+    pub margin_rad: f64,
+    /// How far ahead the guard looks at the commanded speed (s).
+    pub lookahead_secs: f64,
+}
+
+impl GuardSettings {
+    /// The guard around `arm`.
+    pub fn guard<A: Arm>(&self, arm: A) -> JointLimitGuard<A> {
+        JointLimitGuard::new(
+            arm,
+            self.limits.to_vec(),
+            self.margin_rad,
+            self.lookahead_secs,
+        )
+    }
+}
+
+/// The joint-limit guard of `c`: its `[arm] joint_limits` (or the URDF's), margin and
+/// look-ahead.
+pub fn joint_guard(c: &RobotConfig, model: &MobileManipulator) -> GuardSettings {
+    GuardSettings {
+        limits: c.arm.joint_limits.unwrap_or_else(|| {
+            std::array::from_fn(|j| {
+                let l = model.arm().joints()[j].limits;
+                [l.lower, l.upper]
+            })
+        }),
+        margin_rad: c.safety.joint_limit_margin_rad,
+        lookahead_secs: c.safety.lookahead_s,
+    }
+}
+
+/// `[arm]`: the UR, guarded, and read-only in a dry run.
+fn arm(ur: UrArm, guard: &GuardSettings, dry_run: bool) -> Box<dyn Arm + Send> {
+    let arm: Box<dyn Arm + Send> = if dry_run {
+        Box::new(DryRun::new(ur))
+    } else {
+        Box::new(ur)
+    };
+    Box::new(guard.guard(arm))
+}
+
+fn twin_of<'a>(twin: Option<&'a SimHandle>, what: &str) -> anyhow::Result<&'a SimHandle> {
+    twin.with_context(|| format!("{what} is \"sim\" but there is no simulated twin"))
+}
+
+/// The DDS node settings of a ROS 2 device.
+fn node_config(loopback: bool, domain: u16, name: &str) -> NodeConfig {
+    if loopback {
+        NodeConfig::loopback()
+    } else {
+        NodeConfig::default()
+    }
+    .with_domain(domain)
+    .with_name(name)
+}
+
+/// `[base]`: the twin's, or a ROS 2 base (its first odometry awaited); told to rest in a dry
+/// run.
+fn base(
+    c: &RobotConfig,
+    twin: Option<&SimHandle>,
+    dry_run: bool,
+) -> anyhow::Result<Box<dyn MobileBase + Send>> {
+    let base: Box<dyn MobileBase + Send> = match c.base.source {
+        BaseSource::Sim => twin_of(twin, "[base] source")?.base(),
+        BaseSource::Ros2 => Box::new(ros2_base(&c.base)?),
+    };
+    Ok(if dry_run {
+        Box::new(DryRun::new(base))
+    } else {
+        base
+    })
+}
+
+fn ros2_base(section: &config::BaseSection) -> anyhow::Result<RosBase> {
+    let where_ = format!(
+        "ROS 2 base (domain {}, {} / {})",
+        section.domain_id, section.cmd_vel, section.odom
+    );
+    let node = RosNode::new(&node_config(
+        section.loopback,
+        section.domain_id,
+        "hvs_base",
+    ))
+    .map_err(|e| anyhow::anyhow!("{where_}: {e}"))?;
+    let config = BaseConfig {
+        cmd_vel_topic: section.cmd_vel.clone(),
+        odom_topic: section.odom.clone(),
+        cmd_vel_qos: section.cmd_vel_qos.qos(),
+        odom_qos: section.odom_qos.qos(),
+        stale_after_secs: section.stale_odometry_s,
+        ..BaseConfig::default()
+    };
+    let base = RosBase::new(&node, &config).map_err(|e| anyhow::anyhow!("{where_}: {e}"))?;
+    base.wait_for_odometry(Duration::from_secs_f64(FIRST_MESSAGE_S))
+        .map_err(|e| anyhow::anyhow!("{where_}: {e}"))?;
+    Ok(base)
+}
+
+/// `[gripper]`: the twin's, or none; left alone in a dry run.
+fn gripper(
+    c: &RobotConfig,
+    twin: Option<&SimHandle>,
+    dry_run: bool,
+) -> Option<Box<dyn Gripper + Send>> {
+    let gripper = match c.gripper.source {
+        GripperSource::Sim => twin?.gripper(),
+        GripperSource::None => return None,
+    };
+    Some(if dry_run {
+        Box::new(DryRun::new(gripper))
+    } else {
+        gripper
+    })
+}
+
+/// `[camera]`: the twin's rendered camera, a ROS 2 topic, a V4L2 camera, or (dry runs only)
+/// recorded frames; the intrinsics are the scene's (robot.toml's `calibration` replaced them).
+fn camera(
+    c: &RobotConfig,
+    scenario: &Scenario,
+    twin: Option<&SimHandle>,
+    dry_run: bool,
+) -> anyhow::Result<Box<dyn Camera + Send>> {
+    let intrinsics = scenario.controller_intrinsics();
+    let distortion = scenario.distortion();
+    let stale_after_secs = c.safety.stale_frame_periods * scenario.servo.period;
+    Ok(match &c.camera.source {
+        CameraSource::Sim => twin_of(twin, "[camera] source")?
+            .camera()
+            .context("the twin has no camera")?,
+        CameraSource::Ros2(topic) => {
+            let where_ = format!("ROS 2 camera (domain {}, {topic})", c.camera.domain_id);
+            let fail = |e: hvs_hardware::Error| anyhow::anyhow!("{where_}: {e}");
+            let node = RosNode::new(&node_config(
+                c.camera.loopback,
+                c.camera.domain_id,
+                "hvs_camera",
+            ))
+            .map_err(fail)?;
+            let qos = match c.camera.qos {
+                config::QosReliability::BestEffort => hvs_hardware::ros2::Qos::SENSOR_DATA,
+                config::QosReliability::Reliable => hvs_hardware::ros2::Qos::ROS_DEFAULT,
+            };
+            let camera = RosCamera::new(
+                &node,
+                &CameraConfig {
+                    topic: topic.clone(),
+                    qos,
+                    stale_after_secs,
+                    intrinsics,
+                    distortion,
+                },
+            )
+            .map_err(fail)?;
+            camera
+                .wait_for_frame(Duration::from_secs_f64(FIRST_MESSAGE_S))
+                .map_err(fail)?;
+            Box::new(camera)
+        }
+        CameraSource::V4l2(v) => {
+            let config = v.driver_config(intrinsics.width, intrinsics.height)?;
+            let mut camera =
+                hvs_hardware::camera::v4l2::V4l2Camera::open(&config, intrinsics, Instant::now())
+                    .map_err(|e| anyhow::anyhow!("camera: {e}"))?
+                    .with_distortion(distortion);
+            // A first frame, for a clear error before anything moves.
+            let deadline = Instant::now() + Duration::from_secs_f64(FIRST_MESSAGE_S);
+            while camera
+                .latest_frame()
+                .map_err(|e| anyhow::anyhow!("camera: {e}"))?
+                .is_none()
+            {
+                if Instant::now() >= deadline {
+                    bail!(
+                        "V4L2 camera {}: no frame within {FIRST_MESSAGE_S} s of starting it",
+                        v.device.display()
+                    );
+                }
+                std::thread::sleep(Duration::from_millis(2));
+            }
+            Box::new(camera)
+        }
+        CameraSource::Frames(dir) => {
+            if !dry_run {
+                bail!(
+                    "robot config: [camera] source = {{ frames = \"{}\" }}: recorded frames do \
+                     not see the arm move: only with --dry-run",
+                    dir.display()
+                );
+            }
+            let size = hvs_hardware::camera::FramesCamera::frame_size(dir)
+                .map_err(|e| anyhow::anyhow!("camera frames: {e}"))?;
+            if size != (intrinsics.width, intrinsics.height) {
+                bail!(
+                    "camera frames {}: {}x{} pixels, but the scene camera is {}x{}",
+                    dir.display(),
+                    size.0,
+                    size.1,
+                    intrinsics.width,
+                    intrinsics.height
+                );
+            }
+            let camera = hvs_hardware::camera::FramesCamera::open(dir, intrinsics, Instant::now())
+                .map_err(|e| anyhow::anyhow!("camera frames: {e}"))?
+                .with_distortion(distortion);
+            Box::new(camera)
+        }
+    })
+}
