@@ -133,30 +133,12 @@ pub struct EmulateRobotArgs {
     /// The simulated robot, from this scenario's start (default: the embedded paper scenario).
     #[arg(long, value_name = "SCENARIO.toml", num_args = 0..=1)]
     pub sim: Option<Option<PathBuf>>,
-    /// RTDE port (0: a free one).
-    #[arg(long, default_value_t = 30004)]
-    pub rtde_port: u16,
-    /// Secondary interface port (0: a free one).
-    #[arg(long, default_value_t = 30002)]
-    pub secondary_port: u16,
-    /// The controller series: cb3 (125 Hz) or e-series (500 Hz).
-    #[arg(long, default_value = "e-series")]
-    pub series: String,
-    /// The ROS domain (`ROS_DOMAIN_ID`), 0 to 232.
-    #[arg(long, default_value_t = 0)]
-    pub domain: u16,
-    /// Talk DDS on 127.0.0.1 only (default: every interface, as a ROS 2 node).
-    #[arg(long)]
-    pub loopback: bool,
-    /// The base's Twist topic.
-    #[arg(long, default_value = "cmd_vel")]
-    pub cmd_vel: String,
-    /// The base's odometry topic.
-    #[arg(long, default_value = "odom")]
-    pub odom: String,
-    /// The odometry rate (Hz).
-    #[arg(long, default_value_t = 50.0)]
-    pub odom_rate_hz: f64,
+    /// The UR controller.
+    #[command(flatten)]
+    pub ur: UrControllerArgs,
+    /// The base over ROS 2.
+    #[command(flatten)]
+    pub base: Ros2BaseArgs,
     /// The camera's image topic.
     #[arg(long, default_value = "camera/image_raw")]
     pub camera_topic: String,
@@ -173,24 +155,46 @@ pub struct EmulateBaseArgs {
     /// origin.
     #[arg(long, value_name = "SCENARIO.toml", num_args = 0..=1)]
     pub sim: Option<Option<PathBuf>>,
+    /// The base's ROS 2 side.
+    #[command(flatten)]
+    pub base: Ros2BaseArgs,
+    /// Stop after this many seconds (default: run until killed).
+    #[arg(long)]
+    pub seconds: Option<f64>,
+}
+
+/// The UR controller an emulator serves.
+#[derive(Debug, Args)]
+pub struct UrControllerArgs {
+    /// RTDE port (0: a free one).
+    #[arg(long, default_value_t = 30004)]
+    pub rtde_port: u16,
+    /// Secondary interface port (0: a free one).
+    #[arg(long, default_value_t = 30002)]
+    pub secondary_port: u16,
+    /// The controller series: cb3 (125 Hz) or e-series (500 Hz).
+    #[arg(long, default_value = "e-series")]
+    pub series: String,
+}
+
+/// The ROS 2 side of an emulated base.
+#[derive(Debug, Args)]
+pub struct Ros2BaseArgs {
     /// The ROS domain (`ROS_DOMAIN_ID`), 0 to 232.
     #[arg(long, default_value_t = 0)]
     pub domain: u16,
-    /// The Twist topic.
+    /// Talk DDS on 127.0.0.1 only (default: every interface, as a ROS 2 node).
+    #[arg(long)]
+    pub loopback: bool,
+    /// The base's Twist topic.
     #[arg(long, default_value = "cmd_vel")]
     pub cmd_vel: String,
-    /// The odometry topic.
+    /// The base's odometry topic.
     #[arg(long, default_value = "odom")]
     pub odom: String,
     /// The odometry rate (Hz).
     #[arg(long, default_value_t = 50.0)]
     pub odom_rate_hz: f64,
-    /// Talk DDS on 127.0.0.1 only (default: every interface, as a ROS 2 node).
-    #[arg(long)]
-    pub loopback: bool,
-    /// Stop after this many seconds (default: run until killed).
-    #[arg(long)]
-    pub seconds: Option<f64>,
 }
 
 /// `hvs camera ...`.
@@ -240,15 +244,9 @@ pub struct EmulateUrArgs {
     /// paper scenario); without --sim, a kinematic arm.
     #[arg(long, value_name = "SCENARIO.toml", num_args = 0..=1)]
     pub sim: Option<Option<PathBuf>>,
-    /// RTDE port (0: a free one).
-    #[arg(long, default_value_t = 30004)]
-    pub rtde_port: u16,
-    /// Secondary interface port (0: a free one).
-    #[arg(long, default_value_t = 30002)]
-    pub secondary_port: u16,
-    /// The controller series: cb3 (125 Hz) or e-series (500 Hz).
-    #[arg(long, default_value = "e-series")]
-    pub series: String,
+    /// The controller.
+    #[command(flatten)]
+    pub ur: UrControllerArgs,
     /// The address to listen on.
     #[arg(long, default_value = "127.0.0.1")]
     pub bind: std::net::IpAddr,

@@ -170,28 +170,6 @@ fn write_file(path: &Path, text: &str) -> anyhow::Result<()> {
     std::fs::write(path, text).with_context(|| format!("cannot write {}", path.display()))
 }
 
-/// Writes `run.csv`, `summary.json` and the five figures into `dir`.
-pub fn write_outputs(
-    dir: &Path,
-    scenario: &Scenario,
-    r: &EpisodeResult,
-    options: EpisodeOptions,
-) -> anyhow::Result<()> {
-    write_outputs_with(dir, scenario, r, options, serde_json::Map::new())
-}
-
-/// As [`write_outputs`], with `extra` keys added to `summary.json`.
-pub fn write_outputs_with(
-    dir: &Path,
-    scenario: &Scenario,
-    r: &EpisodeResult,
-    options: EpisodeOptions,
-    extra: serde_json::Map<String, Value>,
-) -> anyhow::Result<()> {
-    write_file(&dir.join("run.csv"), &csv(r))?;
-    write_summary_and_figures(dir, scenario, r, options, extra)
-}
-
 /// Writes `summary.json` (with `extra` keys) and the five figures into `dir`.
 pub fn write_summary_and_figures(
     dir: &Path,

@@ -1211,6 +1211,20 @@ fn every_device_remote(domain: u16) -> String {
     )
 }
 
+/// Runs `command`, prints its output and checks its exit status; returns its stdout.
+fn exits_with(command: &mut Command, code: i32) -> String {
+    let o = command.output().unwrap();
+    let stdout = String::from_utf8_lossy(&o.stdout).into_owned();
+    println!("{stdout}");
+    assert_eq!(
+        o.status.code(),
+        Some(code),
+        "{stdout}{}",
+        String::from_utf8_lossy(&o.stderr)
+    );
+    stdout
+}
+
 /// `hvs` with no graphics adapter: only Vulkan, and no Vulkan driver.
 fn without_adapter(c: &mut Command) -> &mut Command {
     c.env("WGPU_BACKEND", "vulkan")
@@ -1241,20 +1255,13 @@ fn with_every_device_remote_the_robot_runs_no_simulator_and_needs_no_adapter() {
     let emulator = robot_emulator(67, &scene);
     let config = robot_toml(&dir, emulator.ur(), &every_device_remote(67));
     let out = dir.join("dry");
-    let o = without_adapter(&mut hvs_robot(
-        &config,
-        &out,
-        &["--dry-run", "--duration", "5"],
-    ))
-    .output()
-    .unwrap();
-    let stdout = String::from_utf8_lossy(&o.stdout);
-    println!("{stdout}");
-    assert_eq!(
-        o.status.code(),
-        Some(0),
-        "{stdout}{}",
-        String::from_utf8_lossy(&o.stderr)
+    let stdout = exits_with(
+        without_adapter(&mut hvs_robot(
+            &config,
+            &out,
+            &["--dry-run", "--duration", "5"],
+        )),
+        0,
     );
     assert!(stdout.contains("no simulator"), "{stdout}");
     let summary: serde_json::Value =
@@ -1308,17 +1315,7 @@ fn with_every_device_remote_the_robot_runs_no_simulator_and_needs_no_adapter() {
 
     // A live run to the grasp pose, where the grasp says it needs a gripper.
     let out = dir.join("live");
-    let o = without_adapter(&mut hvs_robot(&config, &out, &[]))
-        .output()
-        .unwrap();
-    let stdout = String::from_utf8_lossy(&o.stdout);
-    println!("{stdout}");
-    assert_eq!(
-        o.status.code(),
-        Some(1),
-        "{stdout}{}",
-        String::from_utf8_lossy(&o.stderr)
-    );
+    exits_with(without_adapter(&mut hvs_robot(&config, &out, &[])), 1);
     let summary: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(out.join("summary.json")).unwrap()).unwrap();
     assert_eq!(summary["robot"]["stop"]["kind"], "no_gripper", "{summary}");

@@ -43,6 +43,16 @@ pub(super) fn run_task(
             );
         }
     };
+    let panicked = |what: &str| {
+        error_record(
+            base,
+            model,
+            seed,
+            task,
+            format!("the simulation panicked: {what}"),
+            started,
+        )
+    };
     let run = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {
         crate::run::run_episode(
             &scenario,
@@ -60,34 +70,19 @@ pub(super) fn run_task(
                     .reason
                     .strip_prefix("the loop panicked: ")
                     .unwrap_or(&result.stop.reason);
-                error_record(
-                    base,
-                    model,
-                    seed,
-                    task,
-                    format!("the simulation panicked: {what}"),
-                    started,
-                )
+                panicked(what)
             } else {
                 record_of(&scenario, &draw, task.law, &result, started)
             }
         }
         Ok(Err(e)) => error_record(base, model, seed, task, format!("{e}"), started),
-        Err(panic) => {
-            let what = panic
+        Err(panic) => panicked(
+            &panic
                 .downcast_ref::<&str>()
                 .map(|s| (*s).to_owned())
                 .or_else(|| panic.downcast_ref::<String>().cloned())
-                .unwrap_or_else(|| "a panic".into());
-            error_record(
-                base,
-                model,
-                seed,
-                task,
-                format!("the simulation panicked: {what}"),
-                started,
-            )
-        }
+                .unwrap_or_else(|| "a panic".into()),
+        ),
     };
     (record, Some(scenario))
 }

@@ -10,7 +10,7 @@ use hvs_hardware::ros2::{BaseEmulator, BaseEmulatorConfig, NodeConfig, RosNode};
 use hvs_sim::Scenario;
 
 use super::{SharedWorld, serve_for};
-use crate::cli::EmulateBaseArgs;
+use crate::cli::{EmulateBaseArgs, Ros2BaseArgs};
 
 /// The simulator's base behind the ROS 2 base emulator: each step commands the wheels and steps
 /// the physics (the arm held at the scenario's joints); the reading is the world's wheel
@@ -81,23 +81,46 @@ impl EmulatedBase for SimBase {
     }
 }
 
+impl Ros2BaseArgs {
+    /// The node: the domain, on loopback or every interface.
+    pub fn node_config(&self) -> NodeConfig {
+        if self.loopback {
+            NodeConfig::loopback()
+        } else {
+            NodeConfig::default()
+        }
+        .with_domain(self.domain)
+    }
+
+    /// The base emulator's topics and rate, checked.
+    pub fn base_config(&self) -> anyhow::Result<BaseEmulatorConfig> {
+        let config = BaseEmulatorConfig {
+            cmd_vel_topic: self.cmd_vel.clone(),
+            odom_topic: self.odom.clone(),
+            odom_rate_hz: self.odom_rate_hz,
+            ..BaseEmulatorConfig::default()
+        };
+        config.validate()?;
+        Ok(config)
+    }
+
+    /// How it is served, for people.
+    pub fn describe(&self) -> String {
+        format!(
+            "ROS domain {}{}, Twists on {}, odometry on {} at {} Hz",
+            self.domain,
+            if self.loopback { " on 127.0.0.1" } else { "" },
+            self.cmd_vel,
+            self.odom,
+            self.odom_rate_hz
+        )
+    }
+}
+
 /// Runs `hvs emulate base` until killed (or for `--seconds`).
 pub fn run_base(args: &EmulateBaseArgs, out: &mut dyn Write) -> anyhow::Result<()> {
-    let mut node_config = if args.loopback {
-        NodeConfig::loopback()
-    } else {
-        NodeConfig::default()
-    };
-    node_config = node_config
-        .with_domain(args.domain)
-        .with_name("hvs_base_emulator");
-    let config = BaseEmulatorConfig {
-        cmd_vel_topic: args.cmd_vel.clone(),
-        odom_topic: args.odom.clone(),
-        odom_rate_hz: args.odom_rate_hz,
-        ..BaseEmulatorConfig::default()
-    };
-    config.validate().context("hvs emulate base")?;
+    let node_config = args.base.node_config().with_name("hvs_base_emulator");
+    let config = args.base.base_config().context("hvs emulate base")?;
     let (base, what): (Box<dyn EmulatedBase>, String) = match &args.sim {
         None => (
             Box::new(
@@ -123,12 +146,8 @@ pub fn run_base(args: &EmulateBaseArgs, out: &mut dyn Write) -> anyhow::Result<(
         .context("hvs emulate base: cannot start")?;
     writeln!(
         out,
-        "hvs emulate base: ROS domain {}{}, Twists on {}, odometry on {} at {} Hz, base: {what}",
-        args.domain,
-        if args.loopback { " on 127.0.0.1" } else { "" },
-        args.cmd_vel,
-        args.odom,
-        args.odom_rate_hz
+        "hvs emulate base: {}, base: {what}",
+        args.base.describe()
     )?;
     out.flush()?;
     serve_for(args.seconds);

@@ -235,30 +235,10 @@ pub fn run_robot(args: &EmulateRobotArgs, out: &mut dyn Write) -> anyhow::Result
         );
     };
     let scenario = crate::snapshot::load_scenario(path.as_deref())?;
-    let mut ur = match args.series.as_str() {
-        "cb3" => EmulatorConfig::cb3(),
-        "e-series" => EmulatorConfig::e_series(),
-        other => anyhow::bail!("--series `{other}`: expected cb3 or e-series"),
-    };
-    ur.rtde_port = args.rtde_port;
-    ur.secondary_port = args.secondary_port;
-    let node = if args.loopback {
-        NodeConfig::loopback()
-    } else {
-        NodeConfig::default()
-    }
-    .with_domain(args.domain);
-    let base = BaseEmulatorConfig {
-        cmd_vel_topic: args.cmd_vel.clone(),
-        odom_topic: args.odom.clone(),
-        odom_rate_hz: args.odom_rate_hz,
-        ..BaseEmulatorConfig::default()
-    };
-    base.validate().context("hvs emulate robot")?;
     let config = RobotEmulatorConfig {
-        ur,
-        node,
-        base,
+        ur: args.ur.config()?,
+        node: args.base.node_config(),
+        base: args.base.base_config().context("hvs emulate robot")?,
         camera_topic: args.camera_topic.clone(),
         camera_qos: Qos::ROS_DEFAULT,
     };
@@ -267,18 +247,13 @@ pub fn run_robot(args: &EmulateRobotArgs, out: &mut dyn Write) -> anyhow::Result
     writeln!(
         out,
         "hvs emulate robot: scenario `{}`; UR ({} controller {}) RTDE on {}, secondary \
-         interface on {}; ROS 2 domain {}{}: the base on {} / {} at {} Hz, the camera on {} \
-         ({}x{} mono8 at {} Hz)",
+         interface on {}; the base: {}; the camera on {} ({}x{} mono8 at {} Hz)",
         scenario.name,
-        args.series,
+        args.ur.series,
         emulator.ur().version(),
         emulator.ur().rtde_addr(),
         emulator.ur().secondary_addr(),
-        args.domain,
-        if args.loopback { " on 127.0.0.1" } else { "" },
-        args.cmd_vel,
-        args.odom,
-        args.odom_rate_hz,
+        args.base.describe(),
         args.camera_topic,
         c.size[0],
         c.size[1],

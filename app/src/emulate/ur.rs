@@ -9,7 +9,7 @@ use hvs_control::robot::Arm;
 use hvs_hardware::emulator::{ArmReading, EmulatedArm, EmulatorConfig, UrEmulator};
 
 use super::{SharedWorld, serve_for};
-use crate::cli::EmulateUrArgs;
+use crate::cli::{EmulateUrArgs, UrControllerArgs};
 use hvs_sim::Scenario;
 
 /// The simulator's arm behind the emulated controller: each controller cycle steps the physics
@@ -84,15 +84,23 @@ impl EmulatedArm for SimArm {
     }
 }
 
+impl UrControllerArgs {
+    /// The controller of `--series` on the ports asked for.
+    pub fn config(&self) -> anyhow::Result<EmulatorConfig> {
+        let mut config = match self.series.as_str() {
+            "cb3" => EmulatorConfig::cb3(),
+            "e-series" => EmulatorConfig::e_series(),
+            other => anyhow::bail!("--series `{other}`: expected cb3 or e-series"),
+        };
+        config.rtde_port = self.rtde_port;
+        config.secondary_port = self.secondary_port;
+        Ok(config)
+    }
+}
+
 /// Runs `hvs emulate ur` until killed (or for `--seconds`).
 pub fn run(args: &EmulateUrArgs, out: &mut dyn Write) -> anyhow::Result<()> {
-    let mut config = match args.series.as_str() {
-        "cb3" => EmulatorConfig::cb3(),
-        "e-series" => EmulatorConfig::e_series(),
-        other => anyhow::bail!("--series `{other}`: expected cb3 or e-series"),
-    };
-    config.rtde_port = args.rtde_port;
-    config.secondary_port = args.secondary_port;
+    let mut config = args.ur.config()?;
     config.bind = args.bind;
     let emulator = match &args.sim {
         None => UrEmulator::start(&config),
@@ -106,7 +114,7 @@ pub fn run(args: &EmulateUrArgs, out: &mut dyn Write) -> anyhow::Result<()> {
     writeln!(
         out,
         "hvs emulate ur: {} controller {}, RTDE on {}, secondary interface on {}, arm: {}",
-        args.series,
+        args.ur.series,
         emulator.version(),
         emulator.rtde_addr(),
         emulator.secondary_addr(),

@@ -481,9 +481,15 @@ impl UrArm {
     /// The checks of a run: [`UrArm::check`], or in a read-only connection (no program runs)
     /// the connection and the state's age only.
     pub fn checked_state(&self) -> Result<ArmState> {
-        if !self.config.read_only {
-            return self.check();
+        if self.config.read_only {
+            self.fresh_state()
+        } else {
+            self.check()
         }
+    }
+
+    /// The newest state, when it is younger than `stale_after`.
+    fn fresh_state(&self) -> Result<ArmState> {
         let state = self.state()?;
         let age = state.received_at.elapsed();
         if age > self.config.stale_after {
@@ -507,14 +513,7 @@ impl UrArm {
         {
             return Err(fault);
         }
-        let state = self.state()?;
-        let age = state.received_at.elapsed();
-        if age > self.config.stale_after {
-            return Err(Error::StaleState {
-                age_ms: age.as_secs_f64() * 1e3,
-                limit_ms: self.config.stale_after.as_secs_f64() * 1e3,
-            });
-        }
+        let state = self.fresh_state()?;
         state.check_motion_allowed()?;
         Ok(state)
     }
