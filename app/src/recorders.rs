@@ -93,6 +93,10 @@ impl FrameRecorder {
 }
 
 impl Recorder for FrameRecorder {
+    fn wants_frames(&self) -> bool {
+        true
+    }
+
     fn wants_colour(&self) -> bool {
         true
     }

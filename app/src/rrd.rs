@@ -121,7 +121,6 @@ pub struct RrdRecorder {
     last_frame: Option<f64>,
     frames: usize,
     periods: usize,
-    jpeg: Vec<u8>,
     /// A robot run's recording: its end is the stop (at its time), not the episode's outcome.
     robot: Option<RobotEnd>,
 }
@@ -211,7 +210,6 @@ impl RrdRecorder {
             last_frame: None,
             frames: 0,
             periods: 0,
-            jpeg: Vec::new(),
             robot: None,
         })
     }
@@ -426,34 +424,38 @@ impl RrdRecorder {
 
     /// Records a colour frame exposed at `stamp` (s) unless one with that stamp was.
     pub fn record_rgb(&mut self, rgb: &image::RgbImage, stamp: f64) -> anyhow::Result<()> {
-        self.record_image(rgb, stamp)
+        let (w, h) = rgb.dimensions();
+        self.record_image(rgb.as_raw(), w, h, image::ExtendedColorType::Rgb8, stamp)
     }
 
     /// Records a grey frame (a camera's, as the detector read it) exposed at `stamp` (s)
     /// unless one with that stamp was.
     pub fn record_grey(&mut self, grey: &image::GrayImage, stamp: f64) -> anyhow::Result<()> {
-        self.record_image(grey, stamp)
+        let (w, h) = grey.dimensions();
+        self.record_image(grey.as_raw(), w, h, image::ExtendedColorType::L8, stamp)
     }
 
-    fn record_image<I>(&mut self, image: &I, stamp: f64) -> anyhow::Result<()>
-    where
-        I: image::GenericImageView,
-        I::Pixel: image::PixelWithColorType,
-    {
+    /// Encodes the raw pixels as JPEG (in hvs-sim: [`hvs_sim::render::encode_jpeg`] says why)
+    /// and logs them at `stamp`.
+    fn record_image(
+        &mut self,
+        pixels: &[u8],
+        width: u32,
+        height: u32,
+        colour: image::ExtendedColorType,
+        stamp: f64,
+    ) -> anyhow::Result<()> {
         if self.last_frame == Some(stamp) {
             return Ok(());
         }
         self.last_frame = Some(stamp);
-        self.jpeg.clear();
-        image::codecs::jpeg::JpegEncoder::new_with_quality(&mut self.jpeg, JPEG_QUALITY)
-            .encode_image(image)
+        let jpeg = hvs_sim::render::encode_jpeg(pixels, width, height, colour, JPEG_QUALITY)
             .context("cannot encode a camera frame as JPEG")?;
         self.set_time(stamp);
         self.rec
             .log(
                 "world/camera/image",
-                &EncodedImage::from_file_contents(self.jpeg.clone())
-                    .with_media_type(MediaType::jpeg()),
+                &EncodedImage::from_file_contents(jpeg).with_media_type(MediaType::jpeg()),
             )
             .map_err(|e| rerun_error(&self.path, e))?;
         self.frames += 1;
@@ -508,6 +510,10 @@ fn world_of(scene: Option<&dyn std::any::Any>) -> Option<&SimWorld> {
 }
 
 impl Recorder for RrdRecorder {
+    fn wants_frames(&self) -> bool {
+        true
+    }
+
     fn wants_colour(&self) -> bool {
         true
     }

@@ -50,7 +50,11 @@ pub struct RunEnd<'a> {
 
 /// Writes a run down as it goes. Every method but `period` does nothing by default.
 pub trait Recorder {
-    /// Whether it wants the camera's frames in colour too (when the camera can).
+    /// Whether it wants the frames the loop takes ([`Recorder::frame`]) (default: no).
+    fn wants_frames(&self) -> bool {
+        false
+    }
+    /// Whether it wants them in colour too, when the camera can (default: no).
     fn wants_colour(&self) -> bool {
         false
     }
@@ -59,8 +63,9 @@ pub trait Recorder {
         let _ = start;
         Ok(())
     }
-    /// Each frame the loop takes from the camera, when it takes it (at period `index`'s start,
-    /// before the step), as the loop reads it.
+    /// Each frame the loop takes from the camera (at period `index`'s start; called after the
+    /// period's step, so that recording does not delay the command), as the loop reads it,
+    /// when [`Recorder::wants_frames`].
     fn frame(&mut self, index: usize, frame: &Frame) -> Result<(), RecordError> {
         let _ = (index, frame);
         Ok(())

@@ -162,7 +162,11 @@ impl<'r> Runner<'r> {
         } else {
             None
         };
-        if self.recorders.iter().any(|(r, _)| r.wants_colour()) {
+        if self
+            .recorders
+            .iter()
+            .any(|(r, _)| r.wants_frames() && r.wants_colour())
+        {
             self.rig.camera.keep_colour(true);
         }
         // The recorders start before the clock does: a slow start (a recording's meshes) must
@@ -286,11 +290,11 @@ impl<'r> Runner<'r> {
                 ));
             }
         }
-        if let Some(f) = &frame {
-            each(&mut self.recorders, &mut self.record_error, |r| {
-                r.frame(index, f)
-            });
-        }
+        // A copy for the recorders that keep frames, handed to them after the step.
+        let kept = frame
+            .as_ref()
+            .filter(|_| self.recorders.iter().any(|(r, w)| *w && r.wants_frames()))
+            .cloned();
 
         let desired = self.task.servo().target().desired.pixels;
         let Self { rig, task, .. } = self;
@@ -317,6 +321,15 @@ impl<'r> Runner<'r> {
         let truth = self.truth();
         self.log
             .record(&truth, &self.task, t, &step, desired, elapsed);
+        if let Some(f) = &kept {
+            each(&mut self.recorders, &mut self.record_error, |r| {
+                if r.wants_frames() {
+                    r.frame(index, f)
+                } else {
+                    Ok(())
+                }
+            });
+        }
 
         let mut record = None;
         if let Some(safety) = &settings.safety {

@@ -9,6 +9,7 @@
 pub use error::RenderError;
 pub use gpu::{FrameInputs, Readback, RenderedFrame, Renderer, SCENE_WGSL, Vertex, projection};
 pub use lens::Lens;
+pub use readback::encode_jpeg;
 pub use scene::{BodyMesh, MARKER_LEVELS, SceneGeometry};
 
 mod error;

@@ -96,3 +96,20 @@ impl Target {
         Ok(())
     }
 }
+
+/// Encodes raw 8-bit pixels (`colour`: grey or RGB) as JPEG of `quality` (1-100). Here, in a
+/// crate the dev profile optimises, because the encoder is generic over its writer and so is
+/// compiled where it is used: in the command line's unoptimised debug build a 1280x720 frame
+/// took 160-200 ms, here about 20.
+pub fn encode_jpeg(
+    pixels: &[u8],
+    width: u32,
+    height: u32,
+    colour: image::ExtendedColorType,
+    quality: u8,
+) -> image::ImageResult<Vec<u8>> {
+    let mut out = Vec::with_capacity(pixels.len() / 8);
+    image::codecs::jpeg::JpegEncoder::new_with_quality(&mut out, quality)
+        .encode(pixels, width, height, colour)?;
+    Ok(out)
+}
