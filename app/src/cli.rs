@@ -172,6 +172,10 @@ pub struct UrControllerArgs {
     /// Secondary interface port (0: a free one).
     #[arg(long, default_value_t = 30002)]
     pub secondary_port: u16,
+    /// The Robotiq URCap's gripper socket (0: a free one), its fingers the simulator's (with
+    /// --sim) or kinematic ones.
+    #[arg(long, default_value_t = 63352)]
+    pub robotiq_port: u16,
     /// The controller series: cb3 (125 Hz) or e-series (500 Hz).
     #[arg(long, default_value = "e-series")]
     pub series: String,

@@ -57,6 +57,7 @@ pub fn summary(scenario: &Scenario, r: &EpisodeResult, options: EpisodeOptions) 
         "converged": r.converged,
         "grasped": r.grasped,
         "gripper_holding": r.gripper_holding,
+        "grasp_judged_by": r.grasp_judged_by.map(|s| s.name()),
         "iterations": r.iterations,
         "pre_grasp_time_s": r.pre_grasp_secs,
         "final_true_position_error_m": last.map(|s| s.true_distance),

@@ -18,6 +18,7 @@ use hvs::emulate::{RobotEmulator, RobotEmulatorConfig, SimArm, SimBase};
 use hvs::robot::{RobotRun, RobotSession, SessionOptions, StopKind, config};
 use hvs_control::law::Law;
 use hvs_hardware::emulator::{ArmReading, EmulatedArm, EmulatorConfig, EmulatorEvent, UrEmulator};
+use hvs_hardware::robotiq::{RobotiqModel, Status};
 use hvs_hardware::ros2::msg::{Image, ImageData, Twist};
 use hvs_hardware::ros2::{
     BaseEmulator, BaseEmulatorConfig, Delivery, ImagePublisher, ImagePublisherConfig, Listener,
@@ -998,10 +999,10 @@ fn a_dead_ros2_base_stops_the_robot_with_a_zero_twist() {
 /// world's renders as mono8) over ROS 2 on `domain`, loopback only.
 fn robot_emulator(domain: u16, scenario: &Scenario) -> RobotEmulator {
     let config = RobotEmulatorConfig {
-        ur: EmulatorConfig::e_series().on_free_ports(),
         node: NodeConfig::loopback().with_domain(domain),
         ..RobotEmulatorConfig::default()
-    };
+    }
+    .on_free_ports();
     RobotEmulator::start(scenario, &config).unwrap()
 }
 
@@ -1211,6 +1212,17 @@ fn every_device_remote(domain: u16) -> String {
     )
 }
 
+/// robot.toml lines for every device of `emulator` on `domain`, the gripper a Robotiq on its
+/// URCap socket.
+fn every_device_remote_with_robotiq(domain: u16, emulator: &RobotEmulator) -> String {
+    format!(
+        "{}{}[gripper]\nrobotiq = \"127.0.0.1\"\nport = {}\n",
+        ros2_base(domain),
+        ros2_camera(domain),
+        emulator.robotiq().addr().port()
+    )
+}
+
 /// Runs `command`, prints its output and checks its exit status; returns its stdout.
 fn exits_with(command: &mut Command, code: i32) -> String {
     let o = command.output().unwrap();
@@ -1253,7 +1265,11 @@ fn with_every_device_remote_the_robot_runs_no_simulator_and_needs_no_adapter() {
     let mut scene = paper();
     scene.camera.rate_hz = 30.0;
     let emulator = robot_emulator(67, &scene);
-    let config = robot_toml(&dir, emulator.ur(), &every_device_remote(67));
+    let config = robot_toml(
+        &dir,
+        emulator.ur(),
+        &every_device_remote_with_robotiq(67, &emulator),
+    );
     let out = dir.join("dry");
     let stdout = exits_with(
         without_adapter(&mut hvs_robot(
@@ -1264,6 +1280,12 @@ fn with_every_device_remote_the_robot_runs_no_simulator_and_needs_no_adapter() {
         0,
     );
     assert!(stdout.contains("no simulator"), "{stdout}");
+    // A dry run moves nothing: the gripper is not activated (its full stroke), only read.
+    assert!(
+        stdout.contains("gripper: Robotiq 2F-85 at 127.0.0.1:") && stdout.contains("not active"),
+        "{stdout}"
+    );
+    assert_ne!(emulator.robotiq().status(), Status::Active);
     let summary: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(out.join("summary.json")).unwrap()).unwrap();
     assert_eq!(summary["robot"]["twin"], false);
@@ -1313,15 +1335,36 @@ fn with_every_device_remote_the_robot_runs_no_simulator_and_needs_no_adapter() {
         "a dry run tells the base to rest"
     );
 
-    // A live run to the grasp pose, where the grasp says it needs a gripper.
+    // A live run: the Robotiq activated at connect, the servo to the grasp pose, the fingers
+    // closed over the URCap until they stop on the bottle, the lift; the verdict is the
+    // gripper's object detection, nothing on hvs robot's side simulated.
     let out = dir.join("live");
-    exits_with(without_adapter(&mut hvs_robot(&config, &out, &[])), 1);
+    let stdout = exits_with(without_adapter(&mut hvs_robot(&config, &out, &[])), 0);
+    assert!(stdout.contains("activated in"), "{stdout}");
+    assert!(
+        stdout.contains("bottle grasped (the gripper's object detection)"),
+        "{stdout}"
+    );
     let summary: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(out.join("summary.json")).unwrap()).unwrap();
-    assert_eq!(summary["robot"]["stop"]["kind"], "no_gripper", "{summary}");
+    assert_eq!(summary["robot"]["stop"]["kind"], "finished", "{summary}");
     assert_eq!(summary["converged"], true, "{summary}");
+    assert_eq!(summary["grasped"], true, "{summary}");
+    assert_eq!(summary["grasp_judged_by"], "object_detection", "{summary}");
     let grasp = summary["time_s"].as_f64().unwrap();
-    assert!((25.0..40.0).contains(&grasp), "{grasp} s");
+    assert!((25.0..45.0).contains(&grasp), "{grasp} s");
+    // The fingers stopped on the bottle (65 mm across), short of closed, and the bottle left
+    // the table.
+    let fingers = emulator.robotiq().position();
+    let opening = RobotiqModel::TwoF85.opening_m(fingers);
+    let clearance = emulator.world().lock().world.bottle_clearance();
+    println!(
+        "the Robotiq stopped at {fingers}/255 ({:.1} mm apart); the bottle {clearance:.3} m above \
+         the table",
+        opening * 1e3
+    );
+    assert!((0.055..0.070).contains(&opening), "{opening} m apart");
+    assert!(clearance > 0.02, "the bottle {clearance} m above the table");
     assert!(
         emulator
             .base()

@@ -8,8 +8,10 @@
 //! grasp pose itself: the last move is short and straight. The same loop, law and gains serve
 //! both stages.
 //!
-//! Whether the object is held is decided as a real gripper would: after closing and after
-//! lifting, the fingers must have stopped apart (an empty gripper closes fully).
+//! Whether the object is held is the gripper's verdict, after closing and again after lifting:
+//! its object detection where it has one (a Robotiq's: the fingers stopped on an object while
+//! closing), else its fingers' opening (they must have stopped apart: an empty gripper closes
+//! fully). [`GraspOutcome::judged_by`] says which signal decided.
 
 use nalgebra::{Matrix6, Vector6};
 
@@ -17,7 +19,7 @@ use crate::camera::Intrinsics;
 use crate::error::Result;
 use crate::kinematics::{ARM_DOF, ArmJoints, BasePose, Command};
 use crate::pinv::{PseudoInverseMethod, pseudo_inverse};
-use crate::robot::{Camera, Robot};
+use crate::robot::{Camera, GripperState, Robot};
 use crate::servo_loop::{
     GraspCriterion, ServoLoop, ServoTarget, StallCriterion, StepReport, StepStatus,
 };
@@ -38,6 +40,10 @@ pub struct GraspSettings {
     pub settle_secs: f64,
     /// Smallest finger opening that means something is between the fingers (m) (default: 0.005).
     pub min_opening_m: f64,
+    /// With a gripper that detects objects: how much longer than `close_secs` (and than the
+    /// lift's settle) its verdict is waited for while the fingers still move (s) (default: 2);
+    /// none by then is "not held".
+    pub detection_wait_secs: f64,
     /// When the pre-grasp pose counts as reached: a way point, looser than the grasp pose's
     /// criterion (default: 2 cm, 0.05 rad, 15 px); the approach removes what is left.
     pub pre_grasp: GraspCriterion,
@@ -52,6 +58,7 @@ impl Default for GraspSettings {
             lift_speed: 0.04,
             settle_secs: 0.5,
             min_opening_m: 0.005,
+            detection_wait_secs: 2.0,
             pre_grasp: GraspCriterion {
                 position_m: 0.02,
                 rotation_rad: 0.05,
@@ -106,15 +113,36 @@ impl Phase {
     }
 }
 
+/// What decided whether the object is held.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+pub enum GraspSignal {
+    /// The gripper's object detection (a Robotiq's `OBJ`).
+    ObjectDetection,
+    /// The fingers' opening: apart by at least [`GraspSettings::min_opening_m`].
+    FingerOpening,
+}
+
+impl GraspSignal {
+    /// The snake-case name (as in `summary.json`).
+    pub fn name(self) -> &'static str {
+        match self {
+            Self::ObjectDetection => "object_detection",
+            Self::FingerOpening => "finger_opening",
+        }
+    }
+}
+
 /// How the grasp ended.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct GraspOutcome {
-    /// The fingers stayed apart after lifting: the object is held.
+    /// The gripper says the object is held, after closing and after lifting.
     pub holding: bool,
     /// Finger opening after closing (m).
     pub opening_after_close_m: f64,
     /// Finger opening after lifting (m).
     pub opening_after_lift_m: f64,
+    /// What decided (the last check's signal).
+    pub judged_by: GraspSignal,
 }
 
 /// One period of the task.
@@ -225,15 +253,25 @@ impl GraspTask {
             Phase::Closing { since_secs } => {
                 robot.stop()?;
                 if now - since_secs >= self.settings.close_secs {
-                    self.opening_after_close = robot.gripper_state()?.opening_m;
-                    self.phase = if self.opening_after_close < self.settings.min_opening_m {
+                    let state = robot.gripper_state()?;
+                    if self.awaits_verdict(
+                        robot,
+                        &state,
+                        now - since_secs - self.settings.close_secs,
+                    ) {
+                        return Ok(self.idle(phase));
+                    }
+                    self.opening_after_close = state.opening_m;
+                    let (held, judged_by) = self.held(robot, &state);
+                    self.phase = if held {
+                        Phase::Lifting { since_secs: now }
+                    } else {
                         Phase::Done(GraspOutcome {
                             holding: false,
                             opening_after_close_m: self.opening_after_close,
                             opening_after_lift_m: self.opening_after_close,
+                            judged_by,
                         })
-                    } else {
-                        Phase::Lifting { since_secs: now }
                     };
                 }
                 Ok(self.idle(phase))
@@ -250,12 +288,18 @@ impl GraspTask {
                     });
                 }
                 robot.stop()?;
-                if now - since_secs >= lift_secs + self.settings.settle_secs {
-                    let opening = robot.gripper_state()?.opening_m;
+                let settled = lift_secs + self.settings.settle_secs;
+                if now - since_secs >= settled {
+                    let state = robot.gripper_state()?;
+                    if self.awaits_verdict(robot, &state, now - since_secs - settled) {
+                        return Ok(self.idle(phase));
+                    }
+                    let (holding, judged_by) = self.held(robot, &state);
                     self.phase = Phase::Done(GraspOutcome {
-                        holding: opening >= self.settings.min_opening_m,
+                        holding,
                         opening_after_close_m: self.opening_after_close,
-                        opening_after_lift_m: opening,
+                        opening_after_lift_m: state.opening_m,
+                        judged_by,
                     });
                 }
                 Ok(self.idle(phase))
@@ -265,6 +309,27 @@ impl GraspTask {
                 Ok(self.idle(phase))
             }
         }
+    }
+
+    /// Whether `state` says the object is held, and by which signal: a gripper that detects
+    /// objects by its detection (none: not held), another by its fingers' opening.
+    fn held(&self, robot: &dyn Robot, state: &GripperState) -> (bool, GraspSignal) {
+        match state.object_detected {
+            Some(detected) => (detected, GraspSignal::ObjectDetection),
+            None if robot.detects_objects() => (false, GraspSignal::ObjectDetection),
+            None => (
+                state.opening_m >= self.settings.min_opening_m,
+                GraspSignal::FingerOpening,
+            ),
+        }
+    }
+
+    /// Whether to wait for the verdict of a gripper that detects objects: it has none yet (its
+    /// fingers still move) `late_secs` after the check was due, within the wait allowed.
+    fn awaits_verdict(&self, robot: &dyn Robot, state: &GripperState, late_secs: f64) -> bool {
+        state.object_detected.is_none()
+            && robot.detects_objects()
+            && late_secs < self.settings.detection_wait_secs
     }
 
     fn idle(&self, phase: Phase) -> TaskStep {

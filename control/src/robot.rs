@@ -57,6 +57,10 @@ pub struct GripperState {
     pub opening_m: f64,
     /// Whether the last command was to close.
     pub closing: bool,
+    /// Whether the fingers stopped on an object, for a gripper that detects it (a Robotiq:
+    /// `Some(true)` stopped on one while closing, `Some(false)` at the position asked for);
+    /// `None` while they move, or for a gripper that does not say (then the opening tells).
+    pub object_detected: Option<bool>,
 }
 
 /// One camera frame.
@@ -153,6 +157,16 @@ pub trait Gripper {
     fn command_gripper(&mut self, close: bool) -> Result<()>;
     /// The gripper's state.
     fn gripper_state(&self) -> Result<GripperState>;
+    /// The driver, for people (`"Robotiq 2F-85 at 10.0.0.2:63352"`) (default: `"gripper"`).
+    fn driver(&self) -> String {
+        "gripper".into()
+    }
+    /// Whether the gripper detects objects ([`GripperState::object_detected`] is `Some` once
+    /// its fingers have stopped), so that a verdict is worth waiting for (default: no; the
+    /// fingers' opening is all it reports).
+    fn detects_objects(&self) -> bool {
+        false
+    }
 }
 
 /// A mobile manipulator: arm, base and gripper.
@@ -254,6 +268,12 @@ impl<G: Gripper + ?Sized> Gripper for Box<G> {
     }
     fn gripper_state(&self) -> Result<GripperState> {
         (**self).gripper_state()
+    }
+    fn driver(&self) -> String {
+        (**self).driver()
+    }
+    fn detects_objects(&self) -> bool {
+        (**self).detects_objects()
     }
 }
 
@@ -362,6 +382,7 @@ impl Gripper for DummyRobot {
         Ok(GripperState {
             opening_m: if self.gripper_closed { 0.0 } else { 0.085 },
             closing: self.gripper_closed,
+            object_detected: None,
         })
     }
 }

@@ -440,6 +440,23 @@ pub enum Error {
         /// What is wrong.
         source: ImageError,
     },
+    /// A Robotiq URCap reply that is not what the command asks for, or a gripper that does not
+    /// become active.
+    #[error("Robotiq URCap at {peer}: {message}")]
+    GripperReply {
+        /// The URCap's address.
+        peer: String,
+        /// What is wrong.
+        message: String,
+    },
+    /// The gripper reports a fault (`FLT`).
+    #[error("the gripper reports fault 0x{code:02X}: {meaning}")]
+    GripperFault {
+        /// The fault code.
+        code: u8,
+        /// What it means.
+        meaning: &'static str,
+    },
 }
 
 impl Error {
@@ -484,7 +501,8 @@ impl Error {
             | Error::UnexpectedPackage { .. }
             | Error::Decode { .. }
             | Error::InvalidMessage { .. }
-            | Error::Image { .. } => K::Protocol,
+            | Error::Image { .. }
+            | Error::GripperReply { .. } => K::Protocol,
             Error::Refused { .. } | Error::ProtocolVersionRefused { .. } => K::Refused,
             _ => K::Other,
         }

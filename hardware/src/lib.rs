@@ -7,6 +7,7 @@
 //!   for running the drivers without a robot.
 //! - [`camera`]: camera frame decoding (YUYV, UYVY, MJPEG, the ZED's left eye) and recorded
 //!   frames played back at their rate ([`camera::FramesCamera`]).
+//! - [`robotiq`]: a Robotiq gripper through the Robotiq URCap's socket, and its emulator.
 //! - [`ros2`]: a differential base (`cmd_vel` / `odom`) and a camera (`sensor_msgs/Image`,
 //!   decoded by [`camera::decode`]) over ROS 2's DDS, without a ROS installation; an image
 //!   publisher and a base emulator.
@@ -15,6 +16,7 @@ pub use error::{Error, ImageError, ProtocolError, Result};
 
 pub mod camera;
 pub mod emulator;
+pub mod robotiq;
 pub mod ros2;
 pub mod rtde;
 pub mod ur;

@@ -92,6 +92,14 @@ impl<G: Gripper> Gripper for DryRun<G> {
     fn gripper_state(&self) -> Result<GripperState> {
         self.inner.gripper_state()
     }
+
+    fn driver(&self) -> String {
+        self.inner.driver()
+    }
+
+    fn detects_objects(&self) -> bool {
+        self.inner.detects_objects()
+    }
 }
 
 #[cfg(test)]

@@ -166,6 +166,7 @@ impl EpisodeLog {
             converged: grasp_pose_secs.is_some(),
             grasped,
             gripper_holding: holding,
+            grasp_judged_by: outcome.map(|o| o.judged_by),
             pre_grasp_secs: self.pre_grasp_secs,
             grasp_pose_secs,
             iterations,

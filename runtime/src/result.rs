@@ -45,6 +45,8 @@ pub struct EpisodeResult {
     pub grasped: bool,
     /// The gripper reports something held after lifting (what a real robot would know).
     pub gripper_holding: bool,
+    /// What the gripper's verdict came from, when the task got that far.
+    pub grasp_judged_by: Option<hvs_control::grasp::GraspSignal>,
     /// Simulated time until the pre-grasp pose was reached (s).
     pub pre_grasp_secs: Option<f64>,
     /// Simulated time until the grasp pose was reached (s).

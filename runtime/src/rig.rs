@@ -236,6 +236,12 @@ impl Gripper for RigRobot<'_> {
             None => NoGripper.gripper_state(),
         }
     }
+
+    fn detects_objects(&self) -> bool {
+        self.gripper
+            .as_deref()
+            .is_some_and(Gripper::detects_objects)
+    }
 }
 
 impl Robot for RigRobot<'_> {}

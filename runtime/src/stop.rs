@@ -65,7 +65,7 @@ impl StopKind {
                 (FaultKind::ConnectionLost, _) => Self::ConnectionLost,
                 (FaultKind::ProtectiveStop, _) => Self::ProtectiveStop,
                 (FaultKind::EmergencyStop, _) => Self::EmergencyStop,
-                (FaultKind::NotReady, _) => Self::ArmNotReady,
+                (FaultKind::NotReady, DeviceKind::Arm) => Self::ArmNotReady,
                 (FaultKind::NonFinite, _) => Self::NonFinite,
                 (FaultKind::JointLimit, _) => Self::JointLimit,
                 (FaultKind::Missing, DeviceKind::Gripper) => Self::NoGripper,
@@ -180,6 +180,11 @@ mod tests {
                 StopKind::ProtectiveStop,
             ),
             (DeviceKind::Arm, FaultKind::NotReady, StopKind::ArmNotReady),
+            (
+                DeviceKind::Gripper,
+                FaultKind::NotReady,
+                StopKind::DeviceError,
+            ),
             (DeviceKind::Gripper, FaultKind::Missing, StopKind::NoGripper),
             (DeviceKind::Camera, FaultKind::Ended, StopKind::Duration),
             (

@@ -54,6 +54,7 @@ impl MobileBase for SimWorld {
 impl Gripper for SimWorld {
     fn command_gripper(&mut self, close: bool) -> Result<()> {
         self.gripper_closed = close;
+        self.finger_target = None;
         self.apply_gripper();
         Ok(())
     }
@@ -65,6 +66,7 @@ impl Gripper for SimWorld {
         Ok(GripperState {
             opening_m: (0.085 - l - r).max(0.0),
             closing: self.gripper_closed,
+            object_detected: None,
         })
     }
 }

@@ -14,11 +14,13 @@
 use std::time::{Duration, Instant};
 
 pub use base::{SimBase, run_base};
+pub use fingers::SimFingers;
 pub use robot::{RobotEmulator, RobotEmulatorConfig, run_robot};
 pub use ur::{SimArm, run};
 pub use world::{ClockedWorld, SharedWorld};
 
 mod base;
+mod fingers;
 mod robot;
 mod ur;
 mod world;

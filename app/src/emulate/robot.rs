@@ -21,6 +21,7 @@ use std::time::Duration;
 use anyhow::Context;
 use hvs_control::robot::Camera;
 use hvs_hardware::emulator::{EmulatorConfig, UrEmulator};
+use hvs_hardware::robotiq::{RobotiqEmulator, RobotiqEmulatorConfig};
 use hvs_hardware::ros2::msg::unix_time_secs;
 use hvs_hardware::ros2::{
     BaseEmulator, BaseEmulatorConfig, ImagePublisher, ImagePublisherConfig, NodeConfig, Qos,
@@ -28,7 +29,7 @@ use hvs_hardware::ros2::{
 };
 use hvs_sim::{Scenario, SimCamera};
 
-use super::{SharedWorld, SimArm, SimBase, serve_for};
+use super::{SharedWorld, SimArm, SimBase, SimFingers, serve_for};
 use crate::cli::EmulateRobotArgs;
 
 /// How the robot emulator serves.
@@ -45,6 +46,8 @@ pub struct RobotEmulatorConfig {
     /// The camera topic's QoS (default: reliable, so that every frame of a loopback test
     /// arrives; a best-effort reader hears it too).
     pub camera_qos: Qos,
+    /// The Robotiq URCap's socket with the world's fingers (default: 127.0.0.1:63352).
+    pub robotiq: RobotiqEmulatorConfig,
 }
 
 impl Default for RobotEmulatorConfig {
@@ -55,7 +58,18 @@ impl Default for RobotEmulatorConfig {
             base: BaseEmulatorConfig::default(),
             camera_topic: "camera/image_raw".into(),
             camera_qos: Qos::ROS_DEFAULT,
+            robotiq: RobotiqEmulatorConfig::default(),
         }
+    }
+}
+
+impl RobotEmulatorConfig {
+    /// Every TCP port a free one (the UR's, the Robotiq's): for tests beside each other.
+    #[must_use]
+    pub fn on_free_ports(mut self) -> Self {
+        self.ur = self.ur.on_free_ports();
+        self.robotiq.bind.set_port(0);
+        self
     }
 }
 
@@ -74,6 +88,7 @@ pub struct RobotEmulator {
     base: BaseEmulator,
     camera: CameraServer,
     camera_topic: String,
+    robotiq: RobotiqEmulator,
     _nodes: (RosNode, RosNode),
 }
 
@@ -119,12 +134,21 @@ impl RobotEmulator {
         .context("cannot publish the camera's images")?;
         let camera = SimCamera::new(&world.lock().world)?;
         let camera = CameraServer::start(world.clone(), camera, publisher)?;
+        let robotiq =
+            RobotiqEmulator::start(&config.robotiq, Box::new(SimFingers::new(world.clone())))
+                .with_context(|| {
+                    format!(
+                        "cannot serve the Robotiq URCap's socket on {}",
+                        config.robotiq.bind
+                    )
+                })?;
         Ok(Self {
             world,
             ur,
             base,
             camera,
             camera_topic: config.camera_topic.clone(),
+            robotiq,
             _nodes: (base_node, camera_node),
         })
     }
@@ -137,6 +161,11 @@ impl RobotEmulator {
     /// The base.
     pub fn base(&self) -> &BaseEmulator {
         &self.base
+    }
+
+    /// The Robotiq gripper.
+    pub fn robotiq(&self) -> &RobotiqEmulator {
+        &self.robotiq
     }
 
     /// The world (ground truth).
@@ -162,6 +191,7 @@ impl RobotEmulator {
     /// Stops serving.
     pub fn shutdown(mut self) -> anyhow::Result<()> {
         let camera = self.camera.stop();
+        self.robotiq.shutdown();
         self.ur.shutdown();
         self.base.shutdown();
         camera
@@ -241,18 +271,24 @@ pub fn run_robot(args: &EmulateRobotArgs, out: &mut dyn Write) -> anyhow::Result
         base: args.base.base_config().context("hvs emulate robot")?,
         camera_topic: args.camera_topic.clone(),
         camera_qos: Qos::ROS_DEFAULT,
+        robotiq: RobotiqEmulatorConfig {
+            bind: std::net::SocketAddr::from(([127, 0, 0, 1], args.ur.robotiq_port)),
+            ..RobotiqEmulatorConfig::default()
+        },
     };
     let emulator = RobotEmulator::start(&scenario, &config)?;
     let c = &scenario.camera;
     writeln!(
         out,
         "hvs emulate robot: scenario `{}`; UR ({} controller {}) RTDE on {}, secondary \
-         interface on {}; the base: {}; the camera on {} ({}x{} mono8 at {} Hz)",
+         interface on {}, Robotiq URCap on {}; the base: {}; the camera on {} ({}x{} mono8 at \
+         {} Hz)",
         scenario.name,
         args.ur.series,
         emulator.ur().version(),
         emulator.ur().rtde_addr(),
         emulator.ur().secondary_addr(),
+        emulator.robotiq().addr(),
         args.base.describe(),
         args.camera_topic,
         c.size[0],

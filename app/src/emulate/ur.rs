@@ -7,8 +7,11 @@ use anyhow::Context;
 use hvs_control::kinematics::ArmJoints;
 use hvs_control::robot::Arm;
 use hvs_hardware::emulator::{ArmReading, EmulatedArm, EmulatorConfig, UrEmulator};
+use hvs_hardware::robotiq::{
+    EmulatedFingers, KinematicFingers, RobotiqEmulator, RobotiqEmulatorConfig,
+};
 
-use super::{SharedWorld, serve_for};
+use super::{SharedWorld, SimFingers, serve_for};
 use crate::cli::{EmulateUrArgs, UrControllerArgs};
 use hvs_sim::Scenario;
 
@@ -28,6 +31,11 @@ impl SimArm {
     /// The arm of a world built from `scenario`.
     pub fn new(scenario: &Scenario) -> anyhow::Result<Self> {
         Ok(Self::of(SharedWorld::new(scenario)?))
+    }
+
+    /// Its world.
+    pub fn world(&self) -> &SharedWorld {
+        &self.sim
     }
 
     /// The arm of `world`, which it steps.
@@ -96,36 +104,69 @@ impl UrControllerArgs {
         config.secondary_port = self.secondary_port;
         Ok(config)
     }
+
+    /// The Robotiq URCap's socket on `bind`, serving `fingers`.
+    pub fn robotiq(
+        &self,
+        bind: std::net::IpAddr,
+        fingers: Box<dyn EmulatedFingers>,
+    ) -> anyhow::Result<RobotiqEmulator> {
+        let config = RobotiqEmulatorConfig {
+            bind: std::net::SocketAddr::new(bind, self.robotiq_port),
+            ..RobotiqEmulatorConfig::default()
+        };
+        RobotiqEmulator::start(&config, fingers).with_context(|| {
+            format!(
+                "cannot serve the Robotiq URCap's socket on port {} (--robotiq-port)",
+                self.robotiq_port
+            )
+        })
+    }
 }
+
+/// Kinematic fingers' full stroke at full speed (a 2F-85's: 150 mm/s).
+const KINEMATIC_STROKE: std::time::Duration = std::time::Duration::from_millis(570);
 
 /// Runs `hvs emulate ur` until killed (or for `--seconds`).
 pub fn run(args: &EmulateUrArgs, out: &mut dyn Write) -> anyhow::Result<()> {
     let mut config = args.ur.config()?;
     config.bind = args.bind;
-    let emulator = match &args.sim {
-        None => UrEmulator::start(&config),
+    let (emulator, fingers): (_, Box<dyn EmulatedFingers>) = match &args.sim {
+        None => (
+            UrEmulator::start(&config),
+            Box::new(KinematicFingers::new(KINEMATIC_STROKE)),
+        ),
         Some(path) => {
             let scenario = crate::snapshot::load_scenario(path.as_deref())?;
             config.initial_q = scenario.robot.joints;
-            UrEmulator::start_with_arm(&config, Box::new(SimArm::new(&scenario)?))
+            let arm = SimArm::new(&scenario)?;
+            let fingers = SimFingers::new(arm.world().clone());
+            (
+                UrEmulator::start_with_arm(&config, Box::new(arm)),
+                Box::new(fingers),
+            )
         }
-    }
-    .context("cannot start the UR emulator")?;
+    };
+    let emulator = emulator.context("cannot start the UR emulator")?;
+    let robotiq = args.ur.robotiq(args.bind, fingers)?;
     writeln!(
         out,
-        "hvs emulate ur: {} controller {}, RTDE on {}, secondary interface on {}, arm: {}",
+        "hvs emulate ur: {} controller {}, RTDE on {}, secondary interface on {}, Robotiq URCap \
+         on {}, arm: {}",
         args.ur.series,
         emulator.version(),
         emulator.rtde_addr(),
         emulator.secondary_addr(),
+        robotiq.addr(),
         if args.sim.is_some() {
-            "the simulator's UR5"
+            "the simulator's UR5 and fingers"
         } else {
             "kinematic"
         }
     )?;
     out.flush()?;
     serve_for(args.seconds);
+    robotiq.shutdown();
     emulator.shutdown();
     Ok(())
 }

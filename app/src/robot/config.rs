@@ -298,11 +298,68 @@ pub enum GripperSource {
 }
 
 /// `[gripper]`.
-#[derive(Debug, Clone, PartialEq, Eq, Deserialize, Default)]
+#[derive(Debug, Clone, PartialEq, Eq, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct GripperSection {
-    /// `"sim"` (default) or `"none"`.
-    pub source: GripperSource,
+    /// `"sim"` (default) or `"none"`; not with `robotiq`.
+    pub source: Option<GripperSource>,
+    /// A Robotiq gripper (2F-85, 2F-140, Hand-E) on the tool flange of the UR controller at this
+    /// address, through the Robotiq URCap's socket (default: none).
+    pub robotiq: Option<String>,
+    /// With `robotiq`: the URCap's port (default: 63352).
+    pub port: u16,
+    /// With `robotiq`: `"2f-85"` (default), `"2f-140"` or `"hand-e"`.
+    pub model: String,
+    /// With `robotiq`: finger speed, 0 to 255 (default: 255).
+    pub speed: u32,
+    /// With `robotiq`: grip force, 0 to 255 (default: 100).
+    pub force: u32,
+}
+
+impl Default for GripperSection {
+    fn default() -> Self {
+        Self {
+            source: None,
+            robotiq: None,
+            port: hvs_hardware::robotiq::ROBOTIQ_PORT,
+            model: "2f-85".into(),
+            speed: 255,
+            force: 100,
+        }
+    }
+}
+
+/// What the gripper is.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum GripperKind {
+    /// The twin's.
+    Sim,
+    /// None.
+    None,
+    /// A Robotiq through the URCap.
+    Robotiq,
+}
+
+impl GripperSection {
+    /// What the section names.
+    pub fn kind(&self) -> GripperKind {
+        match (&self.robotiq, self.source) {
+            (Some(_), _) => GripperKind::Robotiq,
+            (None, None | Some(GripperSource::Sim)) => GripperKind::Sim,
+            (None, Some(GripperSource::None)) => GripperKind::None,
+        }
+    }
+
+    /// The Robotiq driver's settings, with `robotiq`.
+    pub fn robotiq_config(&self) -> Option<hvs_hardware::robotiq::RobotiqConfig> {
+        let host = self.robotiq.as_ref()?;
+        let mut c = hvs_hardware::robotiq::RobotiqConfig::new(host.clone());
+        c.port = self.port;
+        c.model = hvs_hardware::robotiq::RobotiqModel::parse(&self.model)?;
+        c.speed = u8::try_from(self.speed).ok()?;
+        c.force = u8::try_from(self.force).ok()?;
+        Some(c)
+    }
 }
 
 /// `[twin]`: a simulated mirror of the robot (the scene's world, its arm following the
@@ -525,6 +582,35 @@ pub fn parse(text: &str, path: &Path, method: Option<Law>) -> anyhow::Result<Loa
             format!("must be in (0, 10] s, got {}", b.stale_odometry_s),
         ));
     }
+    let g = &config.gripper;
+    if g.robotiq.is_some() && g.source.is_some() {
+        return Err(f(
+            "gripper",
+            "source",
+            "give either `source` or `robotiq`, not both".into(),
+        ));
+    }
+    if let Some(host) = &g.robotiq
+        && host.trim().is_empty()
+    {
+        return Err(f(
+            "gripper",
+            "robotiq",
+            "must be the UR controller's address (the Robotiq URCap's host)".into(),
+        ));
+    }
+    for (key, value) in [("speed", g.speed), ("force", g.force)] {
+        if value > 255 {
+            return Err(f("gripper", key, format!("must be 0 to 255, got {value}")));
+        }
+    }
+    if hvs_hardware::robotiq::RobotiqModel::parse(&g.model).is_none() {
+        return Err(f(
+            "gripper",
+            "model",
+            format!("`{}`: expected 2f-85, 2f-140 or hand-e", g.model),
+        ));
+    }
     let cam = &config.camera;
     if let CameraSource::Ros2(topic) = &cam.source
         && let Some(why) = topic_problem(topic)
@@ -618,10 +704,48 @@ mod tests {
         assert_eq!(c.safety, SafetySection::default());
         assert_eq!(c.base, BaseSection::default());
         assert_eq!(c.camera, CameraSection::default());
+        assert_eq!(c.gripper.kind(), GripperKind::Sim);
         assert_eq!(loaded.method, Law::Hvs);
         let minimal = parse("[arm]\nur = \"h\"\n", Path::new("r.toml"), None).unwrap();
         assert_eq!(minimal.config.safety, c.safety);
         assert_eq!(minimal.config.arm.watchdog_hz, c.arm.watchdog_hz);
+    }
+
+    #[test]
+    fn a_robotiq_gripper_is_read_with_its_defaults_and_its_errors_name_the_key() {
+        let loaded = parse(
+            "[arm]\nur = \"h\"\n[gripper]\nrobotiq = \"10.0.0.2\"\nmodel = \"2F-140\"\n",
+            Path::new("r.toml"),
+            None,
+        )
+        .unwrap();
+        assert_eq!(loaded.config.gripper.kind(), GripperKind::Robotiq);
+        let r = loaded.config.gripper.robotiq_config().unwrap();
+        assert_eq!((r.host.as_str(), r.port), ("10.0.0.2", 63352));
+        assert_eq!(r.model, hvs_hardware::robotiq::RobotiqModel::TwoF140);
+        assert_eq!((r.speed, r.force), (255, 100));
+        for (gripper, key) in [
+            (
+                "robotiq = \"h\"\nsource = \"sim\"",
+                "key `gripper.source`: give either `source` or `robotiq`",
+            ),
+            ("robotiq = \" \"", "key `gripper.robotiq`: must be the UR"),
+            (
+                "robotiq = \"h\"\nmodel = \"3f\"",
+                "key `gripper.model`: `3f`: expected 2f-85",
+            ),
+            (
+                "robotiq = \"h\"\nforce = 256",
+                "line 5, key `gripper.force`: must be 0 to 255, got 256",
+            ),
+            ("robotiq = \"h\"\nport = -1", "line 5, column 8"),
+        ] {
+            let text = format!("[arm]\nur = \"h\"\n[gripper]\n{gripper}\n");
+            let e = parse(&text, Path::new("r.toml"), None)
+                .unwrap_err()
+                .to_string();
+            assert!(e.contains(key), "{gripper}: {e}");
+        }
     }
 
     #[test]

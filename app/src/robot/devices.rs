@@ -21,7 +21,7 @@ use hvs_hardware::ur::{UrArm, UrArmConfig};
 use hvs_runtime::{DryRun, JointLimitGuard, Rig, TruthSource};
 use hvs_sim::{Mirror, Scenario, SimHandle, Simulation};
 
-use super::config::{self, BaseSource, CameraSource, GripperSource, LoadedConfig, RobotConfig};
+use super::config::{self, BaseSource, CameraSource, GripperKind, LoadedConfig, RobotConfig};
 
 /// How long the devices may take to send their first message (DDS discovery, a camera's
 /// start) (s).
@@ -58,6 +58,9 @@ pub struct Connected {
     pub guard: GuardSettings,
     /// Whether the base is a real one (over ROS 2).
     pub real_base: bool,
+    /// The gripper, for people (`"Robotiq 2F-85 at 10.0.0.2:63352, activated in 1.2 s"`), or
+    /// none.
+    pub gripper: Option<String>,
 }
 
 impl std::fmt::Debug for Connected {
@@ -73,7 +76,7 @@ impl std::fmt::Debug for Connected {
 pub fn needs_twin(c: &RobotConfig) -> bool {
     c.base.source == BaseSource::Sim
         || c.camera.source == CameraSource::Sim
-        || c.gripper.source == GripperSource::Sim
+        || c.gripper.kind() == GripperKind::Sim
         || c.twin.enabled
 }
 
@@ -92,8 +95,10 @@ pub fn connect(loaded: &LoadedConfig, options: ConnectOptions) -> anyhow::Result
             arm: true,
             base: c.base.source != BaseSource::Sim,
         };
-        let sim = Simulation::twin(&scenario, mirror, c.camera.source == CameraSource::Sim)
+        let mut sim = Simulation::twin(&scenario, mirror, c.camera.source == CameraSource::Sim)
             .context("the simulated twin")?;
+        // With a real gripper the twin's bottle is not what was grasped: the gripper says.
+        sim.set_judges_grasp(c.gripper.kind() == GripperKind::Sim);
         Some(sim.shared())
     } else {
         None
@@ -101,10 +106,11 @@ pub fn connect(loaded: &LoadedConfig, options: ConnectOptions) -> anyhow::Result
     let controller = ur.controller_version().to_string();
     let joint_speed_limits = ur.config().joint_speed_limits;
     let arm = arm(ur, &guard, options.dry_run);
+    let (gripper, gripper_note) = gripper(c, twin.as_ref(), options.dry_run)?;
     let rig = Rig {
         arm,
         base: base(c, twin.as_ref(), options.dry_run)?,
-        gripper: gripper(c, twin.as_ref(), options.dry_run),
+        gripper,
         camera: camera(c, &scenario, twin.as_ref(), options.dry_run)?,
         plant: twin.as_ref().map(|t| t.plant(TruthSource::Twin)),
         model: model.clone(),
@@ -121,6 +127,7 @@ pub fn connect(loaded: &LoadedConfig, options: ConnectOptions) -> anyhow::Result
         arm_address: address,
         guard,
         real_base: c.base.source != BaseSource::Sim,
+        gripper: gripper_note,
     })
 }
 
@@ -270,21 +277,54 @@ fn ros2_base(section: &config::BaseSection) -> anyhow::Result<RosBase> {
     Ok(base)
 }
 
-/// `[gripper]`: the twin's, or none; left alone in a dry run.
+/// The gripper of `[gripper]` and a line on it for people.
+type GripperAndNote = (Option<Box<dyn Gripper + Send>>, Option<String>);
+
+/// `[gripper]`: the twin's, a Robotiq through the URCap, or none; left alone in a dry run. A
+/// Robotiq not active yet is activated here, before anything else moves (a full stroke: open,
+/// close, open), not at the grasp; a dry run only reads whether it is.
 fn gripper(
     c: &RobotConfig,
     twin: Option<&SimHandle>,
     dry_run: bool,
-) -> Option<Box<dyn Gripper + Send>> {
-    let gripper = match c.gripper.source {
-        GripperSource::Sim => twin?.gripper(),
-        GripperSource::None => return None,
+) -> anyhow::Result<GripperAndNote> {
+    let (gripper, note): (Box<dyn Gripper + Send>, String) = match c.gripper.kind() {
+        GripperKind::Sim => {
+            let g = twin_of(twin, "[gripper] source")?.gripper();
+            let note = g.driver();
+            (g, note)
+        }
+        GripperKind::None => return Ok((None, None)),
+        GripperKind::Robotiq => {
+            let mut config = c
+                .gripper
+                .robotiq_config()
+                .context("[gripper]: the Robotiq's settings")?;
+            config.activate = !dry_run;
+            let addr = format!("{}:{}", config.host, config.port);
+            let g = hvs_hardware::robotiq::RobotiqGripper::connect(config)
+                .map_err(|e| anyhow::anyhow!("Robotiq gripper at {addr}: {e}"))?;
+            let state = if dry_run {
+                match g.is_active() {
+                    Ok(true) => "active".to_owned(),
+                    Ok(false) => "not active (a live run activates it first: a full stroke)".into(),
+                    Err(e) => anyhow::bail!("Robotiq gripper at {addr}: {e}"),
+                }
+            } else if g.activation() > Duration::from_millis(100) {
+                format!("activated in {:.1} s", g.activation().as_secs_f64())
+            } else {
+                "active".to_owned()
+            };
+            let note = format!("{}, {state}", g.driver());
+            (Box::new(g), note)
+        }
     };
-    Some(if dry_run {
+    let gripper: Box<dyn Gripper + Send> = if dry_run {
         Box::new(DryRun::new(gripper))
     } else {
         gripper
-    })
+    };
+    Ok((Some(gripper), Some(note)))
 }
 
 /// `[camera]`: the twin's rendered camera, a ROS 2 topic, a V4L2 camera, or (dry runs only)

@@ -6,6 +6,7 @@ use std::io::Write;
 use std::path::{Path, PathBuf};
 
 use anyhow::Context;
+use hvs_control::grasp::GraspSignal;
 use hvs_runtime::{
     EpisodeOptions, PeriodRecord, PeriodView, RecordError, Recorder, RunEnd, Stop, Tracking,
 };
@@ -243,6 +244,13 @@ pub fn run(args: &RobotArgs, out: &mut dyn Write) -> anyhow::Result<Outcome> {
             ", no simulator"
         }
     )?;
+    writeln!(
+        out,
+        "  gripper: {}",
+        info.gripper
+            .as_deref()
+            .unwrap_or("none (the grasp cannot be made)")
+    )?;
     out.flush()?;
     let scenario = session.scenario().clone();
     let mut progress = Progress::new(
@@ -293,12 +301,17 @@ pub fn run(args: &RobotArgs, out: &mut dyn Write) -> anyhow::Result<Outcome> {
     if r.converged {
         writeln!(
             out,
-            "  grasp pose reached after {:.1} s; bottle {}",
+            "  grasp pose reached after {:.1} s; bottle {}{}",
             r.grasp_pose_secs.unwrap_or(f64::NAN),
             if r.grasped && r.gripper_holding {
                 "grasped"
             } else {
                 "NOT grasped"
+            },
+            match r.grasp_judged_by {
+                Some(GraspSignal::ObjectDetection) => " (the gripper's object detection)",
+                Some(GraspSignal::FingerOpening) => " (the fingers' opening)",
+                None => "",
             }
         )?;
     }

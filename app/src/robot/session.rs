@@ -60,6 +60,8 @@ pub struct RobotInfo {
     pub real_base: bool,
     /// Whether a simulated twin ran beside the robot.
     pub twin: bool,
+    /// The gripper, for people, or none.
+    pub gripper: Option<String>,
 }
 
 /// A connected robot, ready to run.
@@ -159,6 +161,7 @@ impl RobotSession {
             start_q: self.connected.start_q,
             real_base: self.connected.real_base,
             twin: self.connected.twin.is_some(),
+            gripper: self.connected.gripper.clone(),
         }
     }
 

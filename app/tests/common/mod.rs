@@ -9,7 +9,8 @@ use std::process::{Child, Command, Stdio};
 pub fn spawn_ur_emulator(seconds: u32) -> (Child, String, u16, u16) {
     let mut child = Command::new(env!("CARGO_BIN_EXE_hvs"))
         .args(["emulate", "ur", "--sim", "--rtde-port", "0"])
-        .args(["--secondary-port", "0", "--seconds", &seconds.to_string()])
+        .args(["--secondary-port", "0", "--robotiq-port", "0"])
+        .args(["--seconds", &seconds.to_string()])
         .stdout(Stdio::piped())
         .spawn()
         .unwrap();

@@ -11,5 +11,6 @@ mod arm;
 mod common;
 mod faults;
 mod handshake;
+mod robotiq;
 mod ros2;
 mod watchdog;

@@ -11,18 +11,13 @@
 set -euo pipefail
 cd "$(dirname "$0")/../../.."
 
+source hardware/tests/python/common.sh
+
 venv="${HVS_RTDE_VENV:-/tmp/venv-rtde}"
-version="${UR_RTDE_VERSION:-1.6.5}"
-if ! "$venv/bin/python" -c "import rtde_receive, rtde_io, script_client" 2>/dev/null; then
-  echo "run.sh: creating $venv with ur-rtde==$version"
-  python3 -m venv "$venv"
-  "$venv/bin/pip" install -q "ur-rtde==$version"
-fi
-echo "run.sh: ur-rtde $("$venv/bin/python" -c 'import importlib.metadata as m; print(m.version("ur_rtde"))')"
+ensure_venv run.sh "$venv" "ur-rtde==${UR_RTDE_VERSION:-1.6.5}" "rtde_receive, rtde_io, script_client"
 
 cargo build -q --locked -p hvs-hardware --example ur_emulator --example ur_control_program
-target_dir=$(cargo metadata --format-version 1 --no-deps --locked |
-  python3 -c 'import json, sys; print(json.load(sys.stdin)["target_directory"])')
+target_dir=$(cargo_target_dir)
 examples="$target_dir/debug/examples"
 
 if python3 -c 'import socket, sys; s = socket.socket(); sys.exit(s.connect_ex(("127.0.0.1", 30004)) != 0)'; then

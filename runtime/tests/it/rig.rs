@@ -34,6 +34,12 @@ pub struct World {
     pub arm_fault: Option<FaultKind>,
     /// The gripper has closed on something.
     pub gripper_closed: bool,
+    /// What the gripper's object detection says once closed (None: it has none, as a
+    /// simulator's fingers; the opening decides).
+    pub object_detected: Option<bool>,
+    /// With `object_detected`: how many more reads of the closed gripper say nothing yet (its
+    /// fingers still moving).
+    pub moving_reads: u32,
 }
 
 /// The shared world.
@@ -73,6 +79,8 @@ impl Handle {
             pending: None,
             arm_fault: None,
             gripper_closed: false,
+            object_detected: None,
+            moving_reads: 0,
         };
         Self(Arc::new(Mutex::new(world)), Arc::default())
     }
@@ -189,11 +197,21 @@ impl Gripper for Device {
 
     /// Closed on the object: 6 cm apart.
     fn gripper_state(&self) -> hvs_control::Result<GripperState> {
-        let closing = self.0.lock().gripper_closed;
+        let mut w = self.0.lock();
+        let closing = w.gripper_closed;
+        let moving = closing && w.moving_reads > 0;
+        if moving {
+            w.moving_reads -= 1;
+        }
         Ok(GripperState {
             opening_m: if closing { 0.06 } else { 0.085 },
             closing,
+            object_detected: w.object_detected.filter(|_| closing && !moving),
         })
+    }
+
+    fn detects_objects(&self) -> bool {
+        self.0.lock().object_detected.is_some()
     }
 }
 

@@ -5,6 +5,7 @@ use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::{Duration, Instant};
 
 use hvs_control::FaultKind;
+use hvs_control::grasp::GraspSignal;
 use hvs_control::law::Law;
 use hvs_runtime::{
     EpisodeOutcome, PeriodView, RecordError, Recorder, RunOutput, RunSettings, Runner,
@@ -85,6 +86,60 @@ fn a_simulated_run_servos_to_the_grasp_pose_and_grasps() {
             .all(|(i, s)| s.t == (i as u64 * 10) as f64 / 100.0)
     );
     assert!(out.periods.is_empty(), "no real-time records in simulation");
+}
+
+#[test]
+fn a_gripper_with_object_detection_judges_the_grasp_not_the_opening() {
+    // The fingers stop 6 cm apart either way; the gripper's own verdict decides.
+    for detected in [true, false] {
+        let world = Handle::new();
+        world.lock().object_detected = Some(detected);
+        let r = simulated(&world, true, 200.0).result;
+        assert_eq!(r.grasp_judged_by, Some(GraspSignal::ObjectDetection));
+        assert_eq!(r.gripper_holding, detected, "{}", r.stop.reason);
+        assert_eq!(r.grasped, detected);
+        let expected = if detected {
+            EpisodeOutcome::Success
+        } else {
+            EpisodeOutcome::NotGrasped
+        };
+        assert_eq!(
+            r.outcome(),
+            expected,
+            "detected {detected}: {}",
+            r.stop.reason
+        );
+    }
+    // Without it, the opening does (6 cm: held).
+    let r = simulated(&Handle::new(), true, 200.0).result;
+    assert_eq!(r.grasp_judged_by, Some(GraspSignal::FingerOpening));
+    assert!(r.gripper_holding);
+}
+
+#[test]
+fn a_gripper_still_moving_at_the_check_is_waited_for_and_never_judged_by_its_opening() {
+    // Three reads (0.3 s) with no verdict yet: the task waits for it.
+    let world = Handle::new();
+    world.lock().object_detected = Some(true);
+    world.lock().moving_reads = 3;
+    let r = simulated(&world, true, 200.0).result;
+    assert_eq!(r.grasp_judged_by, Some(GraspSignal::ObjectDetection));
+    assert!(r.grasped && r.gripper_holding, "{}", r.stop.reason);
+    // No verdict ever: not held, although the opening (6 cm) would say so, and the run ends
+    // within the wait allowed (2 s) after the close.
+    let world = Handle::new();
+    world.lock().object_detected = Some(true);
+    world.lock().moving_reads = u32::MAX;
+    let r = simulated(&world, true, 200.0).result;
+    assert_eq!(r.grasp_judged_by, Some(GraspSignal::ObjectDetection));
+    assert!(!r.gripper_holding && !r.grasped);
+    assert_eq!(r.outcome(), EpisodeOutcome::NotGrasped);
+    let pose = r.grasp_pose_secs.unwrap();
+    let waited = r.stop.t_secs - pose;
+    assert!(
+        (3.4..4.0).contains(&waited),
+        "ended {waited} s after the grasp pose"
+    );
 }
 
 #[test]

@@ -38,6 +38,10 @@ impl Gripper for SimDevice {
     fn gripper_state(&self) -> hvs_control::Result<GripperState> {
         self.0.lock().world.gripper_state()
     }
+
+    fn driver(&self) -> String {
+        "simulated fingers".into()
+    }
 }
 
 /// The simulated camera.

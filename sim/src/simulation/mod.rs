@@ -47,6 +47,8 @@ pub struct Simulation {
     pub(super) physics_secs: f64,
     pub(super) render_secs: f64,
     pub(super) stats: MirrorStats,
+    /// Whether its scene is the truth of the grasp (not with a real gripper beside a twin).
+    pub(super) judges_grasp: bool,
 }
 
 impl std::fmt::Debug for Simulation {
@@ -89,7 +91,14 @@ impl Simulation {
             physics_secs: 0.0,
             render_secs: 0.0,
             stats: MirrorStats::default(),
+            judges_grasp: true,
         }
+    }
+
+    /// Whether its scene (the bottle lifted in the fingers) judges the grasp (default: yes;
+    /// not for a twin beside a real gripper, whose own verdict then counts).
+    pub fn set_judges_grasp(&mut self, judges: bool) {
+        self.judges_grasp = judges;
     }
 
     /// The world.

@@ -65,6 +65,9 @@ impl Plant for SimPlant {
 
     fn scene_truth(&self) -> Option<SceneTruth> {
         let sim = self.sim.lock();
+        if !sim.judges_grasp {
+            return None;
+        }
         let w = &sim.world;
         let bottle = w.bottle_pose();
         let up = bottle.rotation * Vector3::y();

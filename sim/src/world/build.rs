@@ -316,6 +316,7 @@ impl SimWorld {
             command: Command::zeros(),
             base_sent: (0.0, 0.0),
             gripper_closed: false,
+            finger_target: None,
             odometry: BaseOdometry {
                 stamp_secs: 0.0,
                 pose: scenario.base(),

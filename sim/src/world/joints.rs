@@ -10,6 +10,10 @@ use super::SimWorld;
 pub(crate) const MOTOR_FACTOR: f32 = 1.0e6;
 /// Finger closing speed (m/s) and squeeze force (N) of each finger.
 const FINGER_SPEED: f32 = 0.05;
+/// Each finger's travel from open to closed (m): the stroke, 85 mm, is twice this.
+const FINGER_TRAVEL: f64 = 0.0425;
+/// The gain of the fingers' position hold (1/s).
+const FINGER_GAIN: f64 = 20.0;
 const FINGER_FORCE: f32 = 15.0;
 
 /// Where a joint lives in Rapier.
@@ -100,6 +104,37 @@ impl SimWorld {
         self.with_joint_data(joint, |data| {
             data.set_motor_velocity(joint.axis, velocity as f32, MOTOR_FACTOR);
         });
+    }
+
+    /// Holds the fingers `travel` (m) in from open: each at a speed towards it (at most the
+    /// fingers' closing speed), so that an object in the way stops them as it stops a closing.
+    pub(crate) fn track_finger_target(&mut self, travel: f64) {
+        for finger in self.fingers {
+            let (at, _) = self.joint_reading(finger);
+            let speed = f64::from(FINGER_SPEED);
+            let v = (FINGER_GAIN * (travel - at)).clamp(-speed, speed);
+            self.set_motor_velocity(finger, if v.is_finite() { v } else { 0.0 });
+        }
+    }
+
+    /// The fingers' speeds (m/s, each along its own travel, positive closing).
+    pub fn finger_speeds(&self) -> [f64; 2] {
+        self.fingers.map(|f| self.joint_reading(f).1)
+    }
+
+    /// Moves the fingers to `opening_m` apart (clamped to the stroke, 0 to 85 mm) and holds
+    /// them there, as a position-controlled gripper (a Robotiq) does; an object in the way
+    /// stops them. Open or closed, without a position: [`hvs_control::robot::Gripper`].
+    pub fn command_gripper_opening(&mut self, opening_m: f64) {
+        let stroke = 2.0 * FINGER_TRAVEL;
+        let opening = if opening_m.is_finite() {
+            opening_m.clamp(0.0, stroke)
+        } else {
+            stroke
+        };
+        self.gripper_closed = opening < 0.5 * stroke;
+        self.finger_target = Some(0.5 * (stroke - opening));
+        self.track_finger_target(0.5 * (stroke - opening));
     }
 
     pub(crate) fn apply_gripper(&mut self) {

@@ -61,6 +61,9 @@ pub struct SimWorld {
     pub(crate) command: Command,
     pub(crate) base_sent: (f64, f64),
     pub(crate) gripper_closed: bool,
+    /// Each finger's travel from open the fingers are held at (m), when a position was asked
+    /// for ([`SimWorld::command_gripper_opening`]) rather than open or closed.
+    pub(crate) finger_target: Option<f64>,
     pub(crate) odometry: BaseOdometry,
     pub(crate) noise: Noise,
     /// The step (s), and the number of steps taken: the clock is `steps · dt`, exact.
@@ -95,6 +98,9 @@ impl SimWorld {
             let j = self.arm[i];
             let rate = self.command[i].clamp(-j.max_speed, j.max_speed);
             self.set_motor_velocity(j, rate);
+        }
+        if let Some(target) = self.finger_target {
+            self.track_finger_target(target);
         }
         self.physics.step();
         self.steps += 1;

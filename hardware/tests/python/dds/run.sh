@@ -11,18 +11,13 @@
 set -euo pipefail
 cd "$(dirname "$0")/../../../.."
 
+source hardware/tests/python/common.sh
+
 venv="${HVS_DDS_VENV:-/tmp/venv-dds}"
-version="${CYCLONEDDS_VERSION:-11.0.1}"
-if ! "$venv/bin/python" -c "import cyclonedds.domain" 2>/dev/null; then
-  echo "dds/run.sh: creating $venv with cyclonedds==$version"
-  python3 -m venv "$venv"
-  "$venv/bin/pip" install -q "cyclonedds==$version"
-fi
-echo "dds/run.sh: cyclonedds $("$venv/bin/python" -c 'import importlib.metadata as m; print(m.version("cyclonedds"))')"
+ensure_venv dds/run.sh "$venv" "cyclonedds==${CYCLONEDDS_VERSION:-11.0.1}" cyclonedds.domain
 
 cargo build -q --locked -p hvs-hardware --example ros2_peer
-target_dir=$(cargo metadata --format-version 1 --no-deps --locked |
-  python3 -c 'import json, sys; print(json.load(sys.stdin)["target_directory"])')
+target_dir=$(cargo_target_dir)
 
 HVS_ROS2_PEER="$target_dir/debug/examples/ros2_peer" \
   timeout 180 "$venv/bin/python" hardware/tests/python/dds/test_ros2_interop.py
