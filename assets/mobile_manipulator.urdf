@@ -84,7 +84,7 @@
     <child link="rear_caster_link"/>
     <origin xyz="-0.36 0 0.052000000000000005" rpy="0 0 0"/>
   </joint>
-  <link name="ur5_base_link">
+  <link name="arm_base_link">
     <inertial>
       <origin xyz="0 0 0.043" rpy="0 0 0"/>
       <mass value="3.0"/>
@@ -95,7 +95,7 @@
   </link>
   <joint name="arm_mount_joint" type="fixed">
     <parent link="chassis_link"/>
-    <child link="ur5_base_link"/>
+    <child link="arm_base_link"/>
     <origin xyz="0.25 0 0.4" rpy="0 0 0"/>
   </joint>
   <link name="shoulder_link">
@@ -110,7 +110,7 @@
     <collision><origin xyz="0 0 -0.02" rpy="0 0 0"/><geometry><cylinder radius="0.06" length="0.09"/></geometry></collision>
   </link>
   <joint name="shoulder_pan_joint" type="revolute">
-    <parent link="ur5_base_link"/>
+    <parent link="arm_base_link"/>
     <child link="shoulder_link"/>
     <origin xyz="0 0 0.089159" rpy="0 0 0"/>
     <axis xyz="0 0 1.0"/>

@@ -179,6 +179,10 @@ pub struct UrControllerArgs {
     /// The controller series: cb3 (125 Hz) or e-series (500 Hz).
     #[arg(long, default_value = "e-series")]
     pub series: String,
+    /// The arm: ur3, ur3e, ur5 (the paper's), ur5e, ur10, ur10e, ur16e, ur20 or ur30 (its
+    /// kinematics give actual_TCP_pose; with --sim, the simulated robot has it).
+    #[arg(long, value_name = "MODEL", default_value = "ur5")]
+    pub arm: String,
 }
 
 /// The ROS 2 side of an emulated base.
@@ -558,8 +562,13 @@ pub struct ReplayArgs {
 #[derive(Debug, Args)]
 pub struct InspectArgs {
     /// URDF of the robot (default: the embedded Bulldog-like base + UR5 + gripper + camera).
-    #[arg(long, value_name = "PATH")]
+    #[arg(long, value_name = "PATH", conflicts_with = "arm")]
     pub urdf: Option<PathBuf>,
+    /// The embedded robot with this Universal Robots arm instead of the paper's UR5: ur3, ur3e,
+    /// ur5, ur5e, ur10, ur10e, ur16e, ur20 or ur30 (Universal Robots' published kinematics,
+    /// joint speed limits and torques).
+    #[arg(long, value_name = "MODEL")]
+    pub arm: Option<String>,
     /// Arm joint positions in rad, shoulder first: Q1,Q2,Q3,Q4,Q5,Q6.
     #[arg(long, value_name = "Q1,..,Q6", allow_hyphen_values = true, value_parser = parse_list)]
     pub q: NumberList,
@@ -573,7 +582,7 @@ pub struct InspectArgs {
     #[arg(long, value_name = "LINK", default_value = "base_footprint")]
     pub base_link: String,
     /// First link of the arm (the frame of the arm Jacobian).
-    #[arg(long, value_name = "LINK", default_value = "ur5_base_link")]
+    #[arg(long, value_name = "LINK", default_value = "arm_base_link")]
     pub arm_base_link: String,
     /// Arm flange link.
     #[arg(long, value_name = "LINK", default_value = "flange")]

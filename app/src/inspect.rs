@@ -56,13 +56,22 @@ pub fn run(args: &InspectArgs, out: &mut dyn Write) -> anyhow::Result<()> {
             other.len()
         ),
     };
-    let (text, source) = match &args.urdf {
-        Some(path) => (
+    let (text, source) = match (&args.urdf, &args.arm) {
+        (Some(path), _) => (
             std::fs::read_to_string(path)
                 .with_context(|| format!("cannot read URDF file {}", path.display()))?,
             path.display().to_string(),
         ),
-        None => (
+        (None, Some(model)) => {
+            let Some((text, name)) = hvs_assets::ur_urdf(model) else {
+                bail!(
+                    "--arm `{model}`: expected one of {}",
+                    hvs_assets::UR_MODELS.join(", ")
+                );
+            };
+            (text.to_owned(), name.to_owned())
+        }
+        (None, None) => (
             hvs_assets::MOBILE_MANIPULATOR_URDF.to_owned(),
             hvs_assets::MOBILE_MANIPULATOR_URDF_NAME.to_owned(),
         ),

@@ -59,6 +59,60 @@ fn inspect_json_has_the_documented_keys_and_shapes() {
 }
 
 #[test]
+fn inspect_prints_every_ur_model_with_its_published_kinematics() {
+    // Universal Robots' DH tables through roboticstoolbox-python (control's reference data).
+    let path = concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/../control/tests/reference/ur_models.json"
+    );
+    let reference: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(path).unwrap()).unwrap();
+    let default = hvs(&["inspect", "--q", Q, "--json"]);
+    let default: serde_json::Value = serde_json::from_slice(&default.stdout).unwrap();
+    let mut keys: Vec<&String> = default.as_object().unwrap().keys().collect();
+    keys.sort();
+    for model in hvs_assets::UR_MODELS {
+        let case = &reference["models"][model]["cases"][2];
+        let q: Vec<String> = case["q"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(|x| format!("{:.17}", x.as_f64().unwrap()))
+            .collect();
+        let o = hvs(&["inspect", "--arm", model, "--q", &q.join(","), "--json"]);
+        assert!(o.status.success(), "{model}: {}", stderr(&o));
+        let v: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+        let mut ours: Vec<&String> = v.as_object().unwrap().keys().collect();
+        ours.sort();
+        assert_eq!(ours, keys, "{model}: the same keys as the paper's robot");
+        // The UR5 is the paper's robot.
+        let urdf = hvs_assets::ur_urdf(model).unwrap().1;
+        assert_eq!(v["urdf"].as_str(), Some(urdf));
+        assert!(model == "ur5" || urdf.contains(model), "{urdf}");
+        for (key, expected) in [
+            ("flange_in_arm_base", &case["arm_base_from_flange"]),
+            ("arm_jacobian", &case["jacobian"]),
+        ] {
+            for (r, row) in expected.as_array().unwrap().iter().enumerate() {
+                for (c, x) in row.as_array().unwrap().iter().enumerate() {
+                    let ours = v[key][r][c].as_f64().unwrap();
+                    let d = (ours - x.as_f64().unwrap()).abs();
+                    assert!(d < 1e-9, "{model} {key}[{r}][{c}]: {ours} vs {x}");
+                }
+            }
+        }
+    }
+    assert_clean_error(
+        &hvs(&["inspect", "--arm", "ur6", "--q", Q]),
+        "--arm `ur6`: expected one of ur3, ur3e, ur5",
+    );
+    assert_clean_error(
+        &hvs(&["inspect", "--arm", "ur5e", "--urdf", "x.urdf", "--q", Q]),
+        "cannot be used with",
+    );
+}
+
+#[test]
 fn inspect_readable_summary_and_negative_numbers() {
     let o = hvs(&[
         "inspect",
@@ -111,7 +165,7 @@ fn inspect_rejects_bad_input_with_clear_messages() {
     std::fs::write(&arm_only, "<robot name='solo'><link name='base'/></robot>").unwrap();
     assert_clean_error(
         &hvs(&["inspect", "--q", Q, "--urdf", arm_only.to_str().unwrap()]),
-        "no link `ur5_base_link` (the default of --arm-base-link; pass --arm-base-link with your model's link)",
+        "no link `arm_base_link` (the default of --arm-base-link; pass --arm-base-link with your model's link)",
     );
     std::fs::remove_dir_all(&dir).unwrap();
 }

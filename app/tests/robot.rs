@@ -62,7 +62,7 @@ fn poll<T>(timeout: Duration, mut f: impl FnMut() -> Option<T>) -> Option<T> {
 fn emulator_with(scenario: &Scenario, arm: Option<Box<dyn EmulatedArm>>) -> UrEmulator {
     let mut config = EmulatorConfig::e_series().on_free_ports();
     config.initial_q = scenario.robot.joints;
-    let arm = arm.unwrap_or_else(|| Box::new(SimArm::new(scenario).unwrap()));
+    let arm = arm.unwrap_or_else(|| Box::new(SimArm::new(scenario, "ur5").unwrap()));
     UrEmulator::start_with_arm(&config, arm).unwrap()
 }
 
@@ -439,7 +439,7 @@ fn a_non_finite_joint_reading_zeroes_the_command_within_a_period() {
     let _serial = serial();
     let dir = temp("nan");
     let arm = NanAfter {
-        arm: SimArm::new(&paper()).unwrap(),
+        arm: SimArm::new(&paper(), "ur5").unwrap(),
         after_s: 2.5,
     };
     let emulator = emulator_with(&paper(), Some(Box::new(arm)));
@@ -1376,6 +1376,97 @@ fn with_every_device_remote_the_robot_runs_no_simulator_and_needs_no_adapter() {
         "the base was driven over ROS 2"
     );
     assert_eq!(mode(emulator.ur()), Some(MODE_STOP));
+    emulator.shutdown().unwrap();
+}
+
+#[test]
+fn a_ur5e_is_run_with_its_own_kinematics() {
+    let _serial = serial();
+    let dir = temp("ur5e");
+    // The simulated robot with a UR5e (d1 0.1625 m, the UR5's 0.089159), every device remote.
+    let config = RobotEmulatorConfig {
+        node: NodeConfig::loopback().with_domain(68),
+        ur: EmulatorConfig {
+            arm_model: "ur5e".into(),
+            ..EmulatorConfig::default()
+        },
+        ..RobotEmulatorConfig::default()
+    }
+    .on_free_ports();
+    let emulator = RobotEmulator::start(&paper(), &config).unwrap();
+    let toml = robot_toml(
+        &dir,
+        emulator.ur(),
+        &format!("model = \"ur5e\"\n{}", every_device_remote(68)),
+    );
+    let out = dir.join("dry");
+    let stdout = exits_with(
+        without_adapter(&mut hvs_robot(
+            &toml,
+            &out,
+            &["--dry-run", "--duration", "2"],
+        )),
+        0,
+    );
+    assert!(
+        stdout.contains("robot: <embedded>/arms/ur5e.urdf"),
+        "{stdout}"
+    );
+    // With no twin, run.csv's gripper is the encoders' and the odometry's through the
+    // kinematics of robot.toml's model: it is where the emulated UR5e's gripper is.
+    let csv = std::fs::read_to_string(out.join("run.csv")).unwrap();
+    let last: Vec<f64> = csv
+        .lines()
+        .last()
+        .unwrap()
+        .split(',')
+        .skip(5)
+        .take(3)
+        .map(|x| x.parse().unwrap())
+        .collect();
+    let truth = emulator
+        .world()
+        .lock()
+        .world
+        .true_world_from_gripper()
+        .unwrap()
+        .translation
+        .vector;
+    let off = (nalgebra::Vector3::new(last[0], last[1], last[2]) - truth).norm();
+    // The UR5's kinematics at the same joints would put it centimetres away.
+    let ur5 = hvs_sim::robot_model().unwrap();
+    let w = emulator.world().lock();
+    let q = w.world.true_joint_positions();
+    let ur5_gripper = ur5
+        .kinematics(&w.world.true_base_pose(), &q)
+        .world_from_gripper;
+    drop(w);
+    let ur5e = hvs_control::kinematics::MobileManipulator::from_urdf(
+        &hvs_control::kinematics::ur_robot("ur5e").unwrap(),
+        &hvs_control::kinematics::LinkNames::default(),
+    )
+    .unwrap();
+    let w = emulator.world().lock();
+    let arm_base = w.world.link_pose("arm_base_link").unwrap();
+    let arm_only = (arm_base * ur5e.arm_base_from_gripper(&q))
+        .translation
+        .vector
+        - truth;
+    drop(w);
+    let ur5_off = (ur5_gripper.translation.vector - truth).norm();
+    println!(
+        "UR5e: run.csv's gripper {:.2} mm from the emulated one (its arm's kinematics from its \
+         simulated arm base: {:.3} mm); the UR5's kinematics {:.1} mm",
+        off * 1e3,
+        arm_only.norm() * 1e3,
+        ur5_off * 1e3
+    );
+    // The simulated UR5e is the description's (the arm from its physics base link, exactly);
+    // run.csv's pose also has the base's odometry and the chassis settled on its wheels in it
+    // (7.7 mm seen), the wrong model's centimetres more (73 mm seen).
+    assert!(arm_only.norm() < 1e-4, "{arm_only:?}");
+    assert!(off < 0.015, "{off} m");
+    assert!(ur5_off > 0.05, "{ur5_off} m");
     emulator.shutdown().unwrap();
 }
 

@@ -174,7 +174,7 @@ mod tests {
             "chassis_link",
             "front_caster_link",
             "rear_caster_link",
-            "ur5_base_link",
+            "arm_base_link",
         ];
         let about_origin = |props: (f64, Vector3<f64>, Matrix3<f64>)| {
             let d = props.1;

@@ -3,7 +3,8 @@
 //!
 //! - `hvs emulate ur` ([`ur`]): a UR controller on loopback (RTDE on 30004, the secondary
 //!   interface on 30002), its arm the built-in kinematic one or, with `--sim`, the simulator's
-//!   UR5 (Rapier physics at the scenario's rate, the scenario's start joints).
+//!   arm (the paper's UR5, or another of `--arm`; Rapier physics at the scenario's rate, the
+//!   scenario's start joints).
 //! - `hvs emulate base` ([`base`]): a ROS 2 differential base over DDS (`cmd_vel` in, `odom`
 //!   out, domain 0 by default), the built-in kinematic unicycle or, with `--sim`, the
 //!   simulator's base (Rapier physics, wheel odometry from the scenario's start pose).

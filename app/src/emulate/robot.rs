@@ -2,7 +2,7 @@
 //! the real one, so that `hvs robot` can be tested end to end with nothing simulated on its own
 //! side:
 //!
-//! - the UR: RTDE and the secondary interface ([`UrEmulator`]), its arm the world's UR5;
+//! - the UR: RTDE and the secondary interface ([`UrEmulator`]), its arm the world's (`--arm`, the paper's UR5 by default);
 //! - the base over ROS 2 ([`BaseEmulator`]): Twists on `cmd_vel` drive the world's base, its
 //!   wheel odometry goes out on `odom`;
 //! - the eye-in-hand camera over ROS 2: the world's renders (the scenario's camera: its rate,
@@ -108,7 +108,7 @@ impl RobotEmulator {
     /// Builds the world of `scenario` and starts serving (the camera's renderer needs a
     /// graphics adapter).
     pub fn start(scenario: &Scenario, config: &RobotEmulatorConfig) -> anyhow::Result<Self> {
-        let world = SharedWorld::new(scenario)?;
+        let world = SharedWorld::with_arm(scenario, &config.ur.arm_model)?;
         let mut ur_config = config.ur.clone();
         ur_config.initial_q = scenario.robot.joints;
         let ur = UrEmulator::start_with_arm(&ur_config, Box::new(SimArm::of(world.clone())))

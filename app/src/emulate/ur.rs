@@ -28,9 +28,10 @@ pub struct SimArm {
 }
 
 impl SimArm {
-    /// The arm of a world built from `scenario`.
-    pub fn new(scenario: &Scenario) -> anyhow::Result<Self> {
-        Ok(Self::of(SharedWorld::new(scenario)?))
+    /// The arm of a world built from `scenario`, its robot the embedded one with the arm
+    /// `model` (one of [`hvs_assets::UR_MODELS`]).
+    pub fn new(scenario: &Scenario, model: &str) -> anyhow::Result<Self> {
+        Ok(Self::of(SharedWorld::with_arm(scenario, model)?))
     }
 
     /// Its world.
@@ -102,6 +103,14 @@ impl UrControllerArgs {
         };
         config.rtde_port = self.rtde_port;
         config.secondary_port = self.secondary_port;
+        if !hvs_assets::UR_MODELS.contains(&self.arm.as_str()) {
+            anyhow::bail!(
+                "--arm `{}`: expected one of {}",
+                self.arm,
+                hvs_assets::UR_MODELS.join(", ")
+            );
+        }
+        config.arm_model = self.arm.clone();
         Ok(config)
     }
 
@@ -139,7 +148,7 @@ pub fn run(args: &EmulateUrArgs, out: &mut dyn Write) -> anyhow::Result<()> {
         Some(path) => {
             let scenario = crate::snapshot::load_scenario(path.as_deref())?;
             config.initial_q = scenario.robot.joints;
-            let arm = SimArm::new(&scenario)?;
+            let arm = SimArm::new(&scenario, &config.arm_model)?;
             let fingers = SimFingers::new(arm.world().clone());
             (
                 UrEmulator::start_with_arm(&config, Box::new(arm)),
@@ -152,16 +161,17 @@ pub fn run(args: &EmulateUrArgs, out: &mut dyn Write) -> anyhow::Result<()> {
     writeln!(
         out,
         "hvs emulate ur: {} controller {}, RTDE on {}, secondary interface on {}, Robotiq URCap \
-         on {}, arm: {}",
+         on {}, arm: {} {}",
         args.ur.series,
         emulator.version(),
         emulator.rtde_addr(),
         emulator.secondary_addr(),
         robotiq.addr(),
+        args.ur.arm,
         if args.sim.is_some() {
-            "the simulator's UR5 and fingers"
+            "in the simulator, with its fingers"
         } else {
-            "kinematic"
+            "(kinematic)"
         }
     )?;
     out.flush()?;

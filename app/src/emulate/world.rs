@@ -23,10 +23,16 @@ impl std::fmt::Debug for ClockedWorld {
 }
 
 impl ClockedWorld {
-    /// The world of `scenario`.
+    /// The world of `scenario` with the paper's robot.
     pub fn new(scenario: &Scenario) -> anyhow::Result<Self> {
+        Self::with_arm(scenario, "ur5")
+    }
+
+    /// The world of `scenario` with the embedded robot with the arm `model`.
+    pub fn with_arm(scenario: &Scenario, model: &str) -> anyhow::Result<Self> {
+        let robot = hvs_control::kinematics::ur_robot(model)?;
         Ok(Self {
-            world: SimWorld::new(scenario)?,
+            world: SimWorld::with_robot(scenario, &robot)?,
             owed_secs: 0.0,
         })
     }
@@ -47,9 +53,16 @@ impl ClockedWorld {
 pub struct SharedWorld(Arc<Mutex<ClockedWorld>>);
 
 impl SharedWorld {
-    /// The world of `scenario`.
+    /// The world of `scenario` with the paper's robot.
     pub fn new(scenario: &Scenario) -> anyhow::Result<Self> {
-        Ok(Self(Arc::new(Mutex::new(ClockedWorld::new(scenario)?))))
+        Self::with_arm(scenario, "ur5")
+    }
+
+    /// The world of `scenario` with the embedded robot with the arm `model`.
+    pub fn with_arm(scenario: &Scenario, model: &str) -> anyhow::Result<Self> {
+        Ok(Self(Arc::new(Mutex::new(ClockedWorld::with_arm(
+            scenario, model,
+        )?))))
     }
 
     /// The world (a panic while it was held leaves it usable).

@@ -4,7 +4,7 @@
 
 use std::path::{Path, PathBuf};
 
-use hvs_control::kinematics::ARM_DOF;
+use hvs_control::kinematics::{ARM_DOF, LinkNames, MobileManipulator, Robot, parse_urdf, ur_robot};
 use hvs_sim::Scenario;
 use nalgebra::{Isometry3, Translation3, UnitQuaternion, Vector3};
 use serde::Deserialize;
@@ -47,9 +47,13 @@ pub struct ArmSection {
     /// The controller's address (RTDE on `rtde_port`, the program uploaded on
     /// `secondary_port`).
     pub ur: String,
-    /// The arm's model: `"ur5"` (default), the embedded URDF's kinematics and limits.
-    #[serde(default = "default_model")]
-    pub model: String,
+    /// The arm's model: one of ur3, ur3e, ur5 (default: the paper's), ur5e, ur10, ur10e, ur16e,
+    /// ur20, ur30; the embedded robot with that arm's published kinematics and limits. Not
+    /// with `urdf`.
+    pub model: Option<String>,
+    /// A robot description of your own instead of `model` (relative to robot.toml): the whole
+    /// mobile manipulator, its links and joints named as `hvs inspect` names them.
+    pub urdf: Option<PathBuf>,
     /// RTDE port (default: 30004).
     #[serde(default = "default_rtde_port")]
     pub rtde_port: u16,
@@ -65,9 +69,6 @@ pub struct ArmSection {
     pub joint_limits: Option<[[f64; 2]; ARM_DOF]>,
 }
 
-fn default_model() -> String {
-    "ur5".into()
-}
 fn default_rtde_port() -> u16 {
     30004
 }
@@ -448,6 +449,10 @@ impl Default for SafetySection {
 pub struct LoadedConfig {
     /// The file's settings.
     pub config: RobotConfig,
+    /// The robot's description (`[arm] model`'s embedded one, or `[arm] urdf`).
+    pub robot: Robot,
+    /// Where the description came from, for people (`<embedded>/arms/ur5e.urdf`, a path).
+    pub robot_source: String,
     /// The scene (the scenario named, or the paper's).
     pub scenario: Scenario,
     /// The law.
@@ -521,15 +526,24 @@ pub fn parse(text: &str, path: &Path, method: Option<Law>) -> anyhow::Result<Loa
             format!("must be 1 to 500 Hz, got {}", config.arm.watchdog_hz),
         ));
     }
-    if config.arm.model != "ur5" {
-        return Err(f(
-            "arm",
-            "model",
-            format!(
-                "`{}`: only \"ur5\" is supported (the embedded URDF's kinematics)",
-                config.arm.model
-            ),
-        ));
+    if let Some(model) = &config.arm.model {
+        if config.arm.urdf.is_some() {
+            return Err(f(
+                "arm",
+                "model",
+                "give either `model` or `urdf`, not both".into(),
+            ));
+        }
+        if !hvs_assets::UR_MODELS.contains(&model.as_str()) {
+            return Err(f(
+                "arm",
+                "model",
+                format!(
+                    "`{model}`: expected one of {}",
+                    hvs_assets::UR_MODELS.join(", ")
+                ),
+            ));
+        }
     }
     if config.arm.ur.trim().is_empty() {
         return Err(f("arm", "ur", "must be the controller's address".into()));
@@ -638,6 +652,29 @@ pub fn parse(text: &str, path: &Path, method: Option<Law>) -> anyhow::Result<Loa
     if let CameraSource::Frames(dir) = &mut config.camera.source {
         *dir = relative(dir);
     }
+    let (robot, robot_source) = match &mut config.arm.urdf {
+        Some(file) => {
+            *file = relative(file);
+            let text = std::fs::read_to_string(&*file).map_err(|e| {
+                f(
+                    "arm",
+                    "urdf",
+                    format!("cannot read {}: {e}", file.display()),
+                )
+            })?;
+            let source = file.display().to_string();
+            let robot = parse_urdf(&text, &source).map_err(|e| f("arm", "urdf", e.to_string()))?;
+            MobileManipulator::from_urdf(&robot, &LinkNames::default())
+                .map_err(|e| f("arm", "urdf", e.to_string()))?;
+            (robot, source)
+        }
+        None => {
+            let model = config.arm.model.as_deref().unwrap_or("ur5");
+            let robot = ur_robot(model).map_err(|e| f("arm", "model", e.to_string()))?;
+            let source = hvs_assets::ur_urdf(model).map_or_else(String::new, |(_, n)| n.into());
+            (robot, source)
+        }
+    };
     let method = match (method, config.servo.method.as_deref()) {
         (Some(m), _) => m,
         (None, None) => Law::Hvs,
@@ -677,6 +714,8 @@ pub fn parse(text: &str, path: &Path, method: Option<Law>) -> anyhow::Result<Loa
     }
     Ok(LoadedConfig {
         config,
+        robot,
+        robot_source,
         scenario,
         method,
     })
@@ -709,6 +748,81 @@ mod tests {
         let minimal = parse("[arm]\nur = \"h\"\n", Path::new("r.toml"), None).unwrap();
         assert_eq!(minimal.config.safety, c.safety);
         assert_eq!(minimal.config.arm.watchdog_hz, c.arm.watchdog_hz);
+    }
+
+    #[test]
+    fn every_ur_model_is_a_robot_with_its_own_kinematics_and_a_urdf_can_be_given() {
+        let speeds = |loaded: &LoadedConfig| -> Vec<f64> {
+            MobileManipulator::from_urdf(&loaded.robot, &LinkNames::default())
+                .unwrap()
+                .arm()
+                .joints()
+                .iter()
+                .map(|j| j.limits.velocity)
+                .collect()
+        };
+        let paper = parse("[arm]\nur = \"h\"\n", Path::new("r.toml"), None).unwrap();
+        assert_eq!(paper.robot_source, "<embedded>/mobile_manipulator.urdf");
+        for model in hvs_assets::UR_MODELS {
+            let text = format!("[arm]\nur = \"h\"\nmodel = \"{model}\"\n");
+            let loaded = parse(&text, Path::new("r.toml"), None).unwrap();
+            assert_eq!(loaded.robot_source, hvs_assets::ur_urdf(model).unwrap().1);
+        }
+        let ur10e = parse(
+            "[arm]\nur = \"h\"\nmodel = \"ur10e\"\n",
+            Path::new("r.toml"),
+            None,
+        )
+        .unwrap();
+        let third = std::f64::consts::FRAC_PI_3 * 2.0;
+        assert!(
+            (speeds(&ur10e)[0] - third).abs() < 1e-12,
+            "{:?}",
+            speeds(&ur10e)
+        );
+        assert_eq!(speeds(&paper)[0], 3.15);
+
+        let dir = std::env::temp_dir().join(format!("hvs-config-urdf-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        std::fs::write(
+            dir.join("mine.urdf"),
+            hvs_assets::ur_urdf("ur5e").unwrap().0,
+        )
+        .unwrap();
+        let own = parse(
+            "[arm]\nur = \"h\"\nurdf = \"mine.urdf\"\n",
+            &dir.join("robot.toml"),
+            None,
+        )
+        .unwrap();
+        assert_eq!(
+            own.robot_source,
+            dir.join("mine.urdf").display().to_string()
+        );
+        std::fs::write(
+            dir.join("bad.urdf"),
+            "<robot name=\"x\"><link name=\"a\"/></robot>",
+        )
+        .unwrap();
+        for (arm, why) in [
+            (
+                "model = \"ur6\"",
+                "line 3, key `arm.model`: `ur6`: expected one of ur3, ur3e",
+            ),
+            (
+                "model = \"ur5e\"\nurdf = \"mine.urdf\"",
+                "key `arm.model`: give either `model` or `urdf`",
+            ),
+            ("urdf = \"missing.urdf\"", "key `arm.urdf`: cannot read"),
+            ("urdf = \"bad.urdf\"", "key `arm.urdf`: "),
+        ] {
+            let text = format!("[arm]\nur = \"h\"\n{arm}\n");
+            let e = parse(&text, &dir.join("robot.toml"), None)
+                .unwrap_err()
+                .to_string();
+            assert!(e.contains(why), "{arm}: {e}");
+        }
+        std::fs::remove_dir_all(&dir).unwrap();
     }
 
     #[test]
@@ -751,7 +865,7 @@ mod tests {
     #[test]
     fn errors_name_the_line_and_key() {
         let e = parse(
-            "[arm]\nur = \"h\"\nmodel = \"ur10\"\n",
+            "[arm]\nur = \"h\"\nmodel = \"ur6\"\n",
             Path::new("r.toml"),
             None,
         )

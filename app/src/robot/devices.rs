@@ -14,7 +14,7 @@
 use std::time::{Duration, Instant};
 
 use anyhow::{Context, bail};
-use hvs_control::kinematics::{ARM_DOF, ArmJoints, MobileManipulator};
+use hvs_control::kinematics::{ARM_DOF, ArmJoints, LinkNames, MobileManipulator};
 use hvs_control::robot::{Arm, Camera, Gripper, MobileBase};
 use hvs_hardware::ros2::{BaseConfig, CameraConfig, NodeConfig, RosBase, RosCamera, RosNode};
 use hvs_hardware::ur::{UrArm, UrArmConfig};
@@ -85,7 +85,8 @@ pub fn needs_twin(c: &RobotConfig) -> bool {
 /// error naming the device; nothing has moved.
 pub fn connect(loaded: &LoadedConfig, options: ConnectOptions) -> anyhow::Result<Connected> {
     let c = &loaded.config;
-    let model = hvs_sim::robot_model()?;
+    let model = MobileManipulator::from_urdf(&loaded.robot, &LinkNames::default())
+        .with_context(|| format!("the robot description {}", loaded.robot_source))?;
     let (ur, q0, address) = ur_arm(c, &model, options)?;
     let guard = joint_guard(c, &model);
     let mut scenario = loaded.scenario.clone();
@@ -95,8 +96,13 @@ pub fn connect(loaded: &LoadedConfig, options: ConnectOptions) -> anyhow::Result
             arm: true,
             base: c.base.source != BaseSource::Sim,
         };
-        let mut sim = Simulation::twin(&scenario, mirror, c.camera.source == CameraSource::Sim)
-            .context("the simulated twin")?;
+        let mut sim = Simulation::twin(
+            &scenario,
+            &loaded.robot,
+            mirror,
+            c.camera.source == CameraSource::Sim,
+        )
+        .context("the simulated twin")?;
         // With a real gripper the twin's bottle is not what was grasped: the gripper says.
         sim.set_judges_grasp(c.gripper.kind() == GripperKind::Sim);
         Some(sim.shared())

@@ -244,6 +244,7 @@ pub fn run(args: &RobotArgs, out: &mut dyn Write) -> anyhow::Result<Outcome> {
             ", no simulator"
         }
     )?;
+    writeln!(out, "  robot: {}", loaded.robot_source)?;
     writeln!(
         out,
         "  gripper: {}",

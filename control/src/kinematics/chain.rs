@@ -55,7 +55,7 @@ pub struct ChainJoint {
 /// ```
 /// use hvs_control::kinematics::{default_robot, SerialChain};
 /// let robot = default_robot();
-/// let arm = SerialChain::from_urdf(&robot, "ur5_base_link", "flange")?;
+/// let arm = SerialChain::from_urdf(&robot, "arm_base_link", "flange")?;
 /// assert_eq!(arm.dof(), 6);
 /// let base_from_flange = arm.forward(&[0.0; 6])?;
 /// // UR5 at zero: the flange sits at x = a2 + a3 = -0.81725 m.

@@ -25,7 +25,7 @@ pub type GlobalJacobianMatrix = SMatrix<f64, 6, DOF>;
 pub struct LinkNames {
     /// Robot base frame: on the ground at the base centre, x forward (default: `base_footprint`).
     pub base: String,
-    /// First link of the arm, the frame of J0 (default: `ur5_base_link`).
+    /// First link of the arm, the frame of J0 (default: `arm_base_link`).
     pub arm_base: String,
     /// Arm flange, the standard-DH frame 6 (default: `flange`).
     pub flange: String,
@@ -39,7 +39,7 @@ impl Default for LinkNames {
     fn default() -> Self {
         Self {
             base: "base_footprint".into(),
-            arm_base: "ur5_base_link".into(),
+            arm_base: "arm_base_link".into(),
             flange: "flange".into(),
             gripper: "gripper_tcp".into(),
             camera: "camera_optical_frame".into(),

@@ -7,7 +7,9 @@ pub use mobile_manipulator::{
     ARM_DOF, ArmJoints, Command, DOF, GlobalJacobianMatrix, Kinematics, LinkNames,
     MobileManipulator, assemble_global_jacobian,
 };
-pub use urdf::{Robot, default_robot, fixed_transform, isometry_from_pose, joint_path, parse_urdf};
+pub use urdf::{
+    Robot, default_robot, fixed_transform, isometry_from_pose, joint_path, parse_urdf, ur_robot,
+};
 
 mod base;
 mod chain;

@@ -26,6 +26,20 @@ pub fn default_robot() -> Robot {
     .expect("the embedded URDF is valid (checked by tests)")
 }
 
+/// The embedded mobile manipulator with the Universal Robots arm `model` (one of
+/// [`hvs_assets::UR_MODELS`]: `"ur5"` is [`default_robot`], the others the same base, gripper
+/// and camera with that arm's published DH kinematics, joint speed limits and torques).
+pub fn ur_robot(model: &str) -> Result<Robot> {
+    let (text, name) = hvs_assets::ur_urdf(model).ok_or_else(|| Error::InvalidParameter {
+        name: "arm model",
+        reason: format!(
+            "`{model}` is not one of {}",
+            hvs_assets::UR_MODELS.join(", ")
+        ),
+    })?;
+    parse_urdf(text, name)
+}
+
 /// A URDF pose (`xyz`, `rpy` with R = Rz(yaw) Ry(pitch) Rx(roll)) as `parent_from_child`.
 pub fn isometry_from_pose(pose: &urdf_rs::Pose) -> Isometry3<f64> {
     let [x, y, z] = *pose.xyz;

@@ -8,6 +8,7 @@ mod reference_distortion;
 mod reference_hand_eye;
 mod reference_kinematics;
 mod reference_numeric;
+mod reference_ur_models;
 mod reference_visp;
 mod servo_loop;
 mod vision;

@@ -32,7 +32,7 @@ lock = [full.getJointId(n) for n in full.names if n not in ARM and n not in ("un
 model = pin.buildReducedModel(full, lock, pin.neutral(full))
 data = model.createData()
 assert [model.names[i] for i in range(2, 8)] == ARM, list(model.names)
-fid = {n: model.getFrameId(n) for n in ("ur5_base_link", "flange", "gripper_tcp", "camera_optical_frame")}
+fid = {n: model.getFrameId(n) for n in ("arm_base_link", "flange", "gripper_tcp", "camera_optical_frame")}
 
 dh = rtb.DHRobot(
     [
@@ -68,7 +68,7 @@ for kind, q_arm in configs:
     pin.updateFramePlacements(model, data)
     pin.computeJointJacobians(model, data, q)
     o = {n: data.oMf[f] for n, f in fid.items()}
-    arm_base = o["ur5_base_link"]
+    arm_base = o["arm_base_link"]
     flange_in_arm_base = arm_base.inverse() * o["flange"]
     # Arm Jacobian at the flange in the arm base frame: world-aligned Jacobian rotated back.
     j_flange = pin.getFrameJacobian(model, data, fid["flange"], pin.LOCAL_WORLD_ALIGNED)

@@ -23,7 +23,7 @@ use std::sync::atomic::Ordering;
 use std::thread::JoinHandle;
 use std::time::{Duration, Instant};
 
-use hvs_control::kinematics::{SerialChain, default_robot};
+use hvs_control::kinematics::{SerialChain, ur_robot};
 
 use super::arm::{ArmReading, EmulatedArm, KinematicArm};
 use super::controller::{Controller, EmulatorEvent};
@@ -52,6 +52,9 @@ pub struct EmulatorConfig {
     pub initial_q: [f64; 6],
     /// Deceleration when the program stops (watchdog, replaced; rad/s², default: 3).
     pub program_stop_deceleration: f64,
+    /// The arm (one of [`hvs_assets::UR_MODELS`]): its kinematics give `actual_TCP_pose`
+    /// (default: `"ur5"`, the paper's).
+    pub arm_model: String,
 }
 
 impl EmulatorConfig {
@@ -65,6 +68,7 @@ impl EmulatorConfig {
             refuse_protocol: false,
             initial_q: [0.0, -FRAC_PI_2, FRAC_PI_2, -FRAC_PI_2, -FRAC_PI_2, 0.0],
             program_stop_deceleration: 3.0,
+            arm_model: "ur5".into(),
         }
     }
 
@@ -179,7 +183,11 @@ impl UrEmulator {
         let secondary_addr = secondary
             .local_addr()
             .map_err(|e| Error::io("reading the secondary port", &e))?;
-        let chain = SerialChain::from_urdf(&default_robot(), "ur5_base_link", "flange").ok();
+        let robot = ur_robot(&config.arm_model).map_err(|e| Error::InvalidConfig {
+            name: "arm model",
+            reason: e.to_string(),
+        })?;
+        let chain = SerialChain::from_urdf(&robot, "arm_base_link", "flange").ok();
         let controller =
             Controller::new(config.version, arm, chain, config.program_stop_deceleration);
         let rate_hz = controller.rate_hz;

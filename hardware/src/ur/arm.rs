@@ -746,9 +746,21 @@ mod tests {
     #[test]
     fn limits_come_from_the_urdf() {
         let robot = hvs_control::kinematics::default_robot();
-        let chain = SerialChain::from_urdf(&robot, "ur5_base_link", "flange").unwrap();
+        let chain = SerialChain::from_urdf(&robot, "arm_base_link", "flange").unwrap();
         let config = UrArmConfig::new("h").with_limits_from(&chain).unwrap();
         assert_eq!(config.joint_speed_limits, [3.15; 6]);
+        let ur20 = hvs_control::kinematics::ur_robot("ur20").unwrap();
+        let chain = SerialChain::from_urdf(&ur20, "arm_base_link", "flange").unwrap();
+        let config = UrArmConfig::new("h").with_limits_from(&chain).unwrap();
+        let deg = std::f64::consts::PI / 180.0;
+        let expected = [120.0, 120.0, 150.0, 210.0, 210.0, 210.0].map(|v| v * deg);
+        for (got, want) in config.joint_speed_limits.iter().zip(expected) {
+            assert!(
+                (got - want).abs() < 1e-12,
+                "{:?}",
+                config.joint_speed_limits
+            );
+        }
     }
 
     #[test]

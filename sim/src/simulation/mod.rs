@@ -6,7 +6,7 @@
 use std::sync::{Arc, Mutex, MutexGuard, PoisonError};
 use std::time::Instant;
 
-use hvs_control::kinematics::{ARM_DOF, ArmJoints};
+use hvs_control::kinematics::{ARM_DOF, ArmJoints, Robot};
 use hvs_control::robot::{Arm, Camera, Gripper, MobileBase};
 use hvs_runtime::{Measured, MirrorStats, Plant, TruthSource};
 
@@ -70,11 +70,12 @@ impl Simulation {
         Ok(Self::of(world, Some(camera), Mirror::default()))
     }
 
-    /// A real robot's twin: the world of `scenario` (its start joints the robot's), its arm
+    /// A real robot's twin: the world of `scenario` (its start joints the robot's) with the
+    /// robot of `robot` (a description with the embedded one's link and joint names), its arm
     /// and, when `mirror.base`, its base following the measured ones; with a camera when
     /// `camera` (a rendered camera needs a graphics adapter).
-    pub fn twin(scenario: &Scenario, mirror: Mirror, camera: bool) -> Result<Self> {
-        let world = SimWorld::new(scenario)?;
+    pub fn twin(scenario: &Scenario, robot: &Robot, mirror: Mirror, camera: bool) -> Result<Self> {
+        let world = SimWorld::with_robot(scenario, robot)?;
         let camera = if camera {
             Some(SimCamera::new(&world)?)
         } else {

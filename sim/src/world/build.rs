@@ -74,7 +74,7 @@ impl SimWorld {
         }
         phys_robot.links.retain(|l| l.name != names.base);
         // Fewer multibody links, same dynamics (see `merge`).
-        let (phys_robot, merged) = crate::merge::merge_fixed_links(&phys_robot, &["ur5_base_link"]);
+        let (phys_robot, merged) = crate::merge::merge_fixed_links(&phys_robot, &["arm_base_link"]);
 
         let settings = &scenario.physics;
         let mut physics = PhysicsWorld::new();
