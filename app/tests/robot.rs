@@ -1380,6 +1380,66 @@ fn with_every_device_remote_the_robot_runs_no_simulator_and_needs_no_adapter() {
 }
 
 #[test]
+fn with_the_bottle_moved_the_robotiq_closes_on_nothing_and_the_run_is_not_a_grasp() {
+    let _serial = serial();
+    let dir = temp("moved");
+    // The robot starts 45 cm behind the grasp configuration (a short servo); the bottle stands
+    // 30 cm along the table from where the goal expects it. hvs robot is told the scene (the
+    // start), the goal is the paper's.
+    let paper_text = hvs_assets::PAPER_SCENARIO_TOML;
+    let start = paper_text
+        .lines()
+        .find(|l| l.starts_with("base = [1.5"))
+        .unwrap();
+    let start_joints = paper_text
+        .lines()
+        .find(|l| l.starts_with("joints = [2.83"))
+        .unwrap();
+    let goal_joints = paper_text
+        .lines()
+        .find(|l| l.starts_with("joints = [2.88"))
+        .unwrap();
+    let text = paper_text
+        .replacen(start, "base = [0.0, -1.6, 1.5707963267948966]", 1)
+        .replacen(start_joints, goal_joints, 1)
+        .replacen("position = [0.0, -0.30]", "position = [0.30, -0.30]", 1);
+    let scenario_file = dir.join("moved.toml");
+    std::fs::write(&scenario_file, text).unwrap();
+    let scene = Scenario::from_file(&scenario_file).unwrap();
+    assert_eq!(scene.bottle.position, [0.30, -0.30]);
+    let emulator = robot_emulator(69, &scene);
+    let config = robot_toml(
+        &dir,
+        emulator.ur(),
+        &format!(
+            "{}[scene]\nscenario = \"moved.toml\"\n",
+            every_device_remote_with_robotiq(69, &emulator)
+        ),
+    );
+    let out = dir.join("live");
+    let stdout = exits_with(without_adapter(&mut hvs_robot(&config, &out, &[])), 1);
+    assert!(
+        stdout.contains("bottle NOT grasped (the gripper's object detection)"),
+        "{stdout}"
+    );
+    let summary: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("summary.json")).unwrap()).unwrap();
+    assert_eq!(summary["converged"], true, "{summary}");
+    assert_eq!(summary["grasped"], false, "{summary}");
+    assert_eq!(summary["grasp_judged_by"], "object_detection", "{summary}");
+    // The fingers closed all the way: nothing between them; the bottle never left the table.
+    let fingers = emulator.robotiq().position();
+    let clearance = emulator.world().lock().world.bottle_clearance();
+    println!("bottle moved: the Robotiq closed to {fingers}/255; the bottle {clearance:.3} m up");
+    assert!(fingers > 240, "fingers at {fingers}");
+    assert!(
+        clearance < 0.005,
+        "the bottle {clearance} m above the table"
+    );
+    emulator.shutdown().unwrap();
+}
+
+#[test]
 fn a_ur5e_is_run_with_its_own_kinematics() {
     let _serial = serial();
     let dir = temp("ur5e");
