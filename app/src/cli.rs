@@ -172,6 +172,9 @@ pub struct UrControllerArgs {
     /// Secondary interface port (0: a free one).
     #[arg(long, default_value_t = 30002)]
     pub secondary_port: u16,
+    /// Dashboard server port (0: a free one).
+    #[arg(long, default_value_t = 29999)]
+    pub dashboard_port: u16,
     /// The Robotiq URCap's gripper socket (0: a free one), its fingers the simulator's (with
     /// --sim) or kinematic ones.
     #[arg(long, default_value_t = 63352)]
@@ -297,6 +300,14 @@ pub struct RobotArgs {
     /// Overwrite existing output files.
     #[arg(long)]
     pub force: bool,
+    /// Power the arm on and release its brakes through the Dashboard server when they are not
+    /// (the arm moves slightly as the brakes release). Live runs only.
+    #[arg(long)]
+    pub power_on: bool,
+    /// Unlock a protective stop the arm is in, through the Dashboard server (inspect its cause
+    /// first). Live runs only.
+    #[arg(long)]
+    pub unlock_protective_stop: bool,
 }
 
 /// `hvs calibrate`.

@@ -25,7 +25,7 @@ use hvs_hardware::ros2::{
     NodeConfig, Qos, RosNode,
 };
 use hvs_hardware::rtde::ControllerVersion;
-use hvs_hardware::ur::{MODE_REGISTER, MODE_SPEEDJ, MODE_STOP, SafetyMode};
+use hvs_hardware::ur::{MODE_REGISTER, MODE_SPEEDJ, MODE_STOP, RobotMode, SafetyMode};
 use hvs_runtime::{PeriodView, RecordError, Recorder};
 use hvs_sim::Scenario;
 
@@ -78,9 +78,11 @@ fn robot_toml(dir: &Path, emulator: &UrEmulator, extra: &str) -> PathBuf {
     std::fs::write(
         &path,
         format!(
-            "[arm]\nur = \"127.0.0.1\"\nrtde_port = {}\nsecondary_port = {}\n{extra}{safety}",
+            "[arm]\nur = \"127.0.0.1\"\nrtde_port = {}\nsecondary_port = {}\ndashboard_port = {}\n\
+             {extra}{safety}",
             emulator.rtde_addr().port(),
-            emulator.secondary_addr().port()
+            emulator.secondary_addr().port(),
+            emulator.dashboard_addr().port()
         ),
     )
     .unwrap();
@@ -106,6 +108,8 @@ fn connect(path: &Path, dry_run: bool, duration_s: Option<f64>) -> (RobotSession
         dry_run,
         speed_scale: 1.0,
         duration_secs: duration_s,
+        power_on: false,
+        unlock_protective_stop: false,
     };
     (
         RobotSession::connect(&loaded, options, flag.clone()).unwrap(),
@@ -729,7 +733,7 @@ fn bad_input_is_a_clear_error_and_nothing_moves() {
     assert_set_up_error(
         &write(
             "port.toml",
-            &format!("[arm]\nur = \"127.0.0.1\"\nrtde_port = {port}\n"),
+            &format!("[arm]\nur = \"127.0.0.1\"\nrtde_port = {port}\ndashboard = false\n"),
         ),
         "refused",
     );
@@ -757,25 +761,151 @@ fn bad_input_is_a_clear_error_and_nothing_moves() {
     assert_set_up_error(
         &write(
             "garbage.toml",
-            &format!("[arm]\nur = \"127.0.0.1\"\nrtde_port = {port}\n"),
+            &format!("[arm]\nur = \"127.0.0.1\"\nrtde_port = {port}\ndashboard = false\n"),
         ),
         "invalid RTDE data",
     );
     server.join().unwrap();
 }
 
+/// How many programs `emulator` has received.
+fn programs_received(emulator: &UrEmulator) -> usize {
+    emulator
+        .events()
+        .iter()
+        .filter(|e| matches!(e, EmulatorEvent::ProgramReceived { .. }))
+        .count()
+}
+
+#[test]
+fn the_controller_is_checked_through_its_dashboard_before_anything_moves() {
+    let _serial = serial();
+    let dir = temp("dashboard");
+    let emulator = emulator_with(&paper(), None);
+    let config = robot_toml(&dir, &emulator, "");
+    let run = |out: &str, extra: &[&str], code: i32| {
+        let mut c = hvs_robot(&config, &dir.join(out), extra);
+        let o = c.output().unwrap();
+        let text = format!(
+            "{}{}",
+            String::from_utf8_lossy(&o.stdout),
+            String::from_utf8_lossy(&o.stderr)
+        );
+        println!("{out}: {}", text.trim());
+        assert_eq!(o.status.code(), Some(code), "{text}");
+        assert!(!text.contains("panicked"), "{text}");
+        text
+    };
+    // Powered off: refused, saying how; nothing uploaded. A dry run only reports it.
+    emulator.set_robot_mode(RobotMode::PowerOff);
+    let t = run("off", &[], 2);
+    assert!(
+        t.contains("robot mode POWER_OFF") && t.contains("--power-on"),
+        "{t}"
+    );
+    assert_eq!(programs_received(&emulator), 0);
+    let t = run("off-dry", &["--dry-run", "--duration", "0.5"], 0);
+    assert!(t.contains("Dashboard: URSoftware 5.11.6.108249"), "{t}");
+    assert!(t.contains("robot mode POWER_OFF"), "{t}");
+    assert_eq!(emulator.robot_mode(), RobotMode::PowerOff);
+    // --power-on: powered on and the brakes released, then the run.
+    let t = run("on", &["--power-on", "--duration", "1"], 1);
+    assert!(t.contains("powered on and brakes released in"), "{t}");
+    assert!(t.contains("--duration 1 s reached"), "{t}");
+    assert_eq!(emulator.robot_mode(), RobotMode::Running);
+    // Local Control: refused, saying how to switch it.
+    emulator.set_remote_control(false);
+    let before = programs_received(&emulator);
+    let t = run("local", &[], 2);
+    assert!(
+        t.contains("Local Control") && t.contains("Remote Control"),
+        "{t}"
+    );
+    assert_eq!(programs_received(&emulator), before);
+    emulator.set_remote_control(true);
+    // A protective stop: refused, saying what it is; unlocked only when asked (the controller
+    // refuses for 5 s after the stop: the client waits).
+    emulator.set_safety_mode(SafetyMode::ProtectiveStop);
+    let t = run("protective", &[], 2);
+    assert!(
+        t.contains("protective stop") && t.contains("--unlock-protective-stop"),
+        "{t}"
+    );
+    let t = run(
+        "unlocked",
+        &["--unlock-protective-stop", "--duration", "1"],
+        1,
+    );
+    assert!(
+        t.contains("the protective stop it was in unlocked, as asked"),
+        "{t}"
+    );
+    assert_eq!(emulator.safety_mode(), SafetyMode::Normal);
+    emulator.shutdown();
+}
+
+#[test]
+fn a_lowered_speed_slider_scales_the_base_with_the_arm() {
+    let _serial = serial();
+    let dir = temp("slider");
+    let emulator = emulator_with(&paper(), None);
+    emulator.set_speed_slider(0.5);
+    let config = robot_toml(&dir, &emulator, "");
+    let out = dir.join("out");
+    let stdout = exits_with(&mut hvs_robot(&config, &out, &["--duration", "3"]), 1);
+    assert!(stdout.contains("speed slider: down to 50 %"), "{stdout}");
+    let summary: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("summary.json")).unwrap()).unwrap();
+    assert_eq!(summary["robot"]["speed_scaling"]["min"], 0.5, "{summary}");
+    // Each period's base command went out at half the loop's (run.csv's cmd_v, cmd_omega).
+    let rows = |file: &str| -> Vec<Vec<f64>> {
+        std::fs::read_to_string(out.join(file))
+            .unwrap()
+            .lines()
+            .skip(1)
+            .map(|l| {
+                l.split(',')
+                    .map(|x| x.parse().unwrap_or(f64::NAN))
+                    .collect()
+            })
+            .collect()
+    };
+    let (run, commands) = (rows("run.csv"), rows("commands.csv"));
+    let mut compared = 0;
+    for c in &commands {
+        let Some(r) = run.iter().find(|r| (r[0] - c[0]).abs() < 1e-9) else {
+            continue;
+        };
+        for (sent, loop_) in [(c[9], r[21]), (c[10], r[20])] {
+            if loop_.abs() > 1e-3 {
+                assert!(
+                    (sent - 0.5 * loop_).abs() < 1e-9,
+                    "t {}: {sent} vs {loop_}",
+                    c[0]
+                );
+                compared += 1;
+            }
+        }
+    }
+    println!("slider 50 %: {compared} base command values at half the loop's");
+    assert!(compared >= 20, "{compared}");
+    // The arm's tracking is measured against the scaled speeds (0.32 rad/s RMS against the
+    // speeds sent, 0.09 against the scaled ones, in a 3 s run from rest).
+    let rms = summary["robot"]["arm_tracking"]["speed_error_rms"]
+        .as_f64()
+        .unwrap();
+    assert!(rms < 0.2, "{rms}");
+    emulator.shutdown();
+}
+
 #[test]
 fn the_emulator_binary_serves_a_dry_run_of_the_robot_binary() {
     let _serial = serial();
     let dir = temp("binaries");
-    let (mut emulator, banner, rtde, secondary) = common::spawn_ur_emulator(20);
+    let (mut emulator, banner, ports) = common::spawn_ur_emulator(20);
     println!("{}", banner.trim());
     let config = dir.join("robot.toml");
-    std::fs::write(
-        &config,
-        format!("[arm]\nur = \"127.0.0.1\"\nrtde_port = {rtde}\nsecondary_port = {secondary}\n"),
-    )
-    .unwrap();
+    std::fs::write(&config, ports.arm_section()).unwrap();
     let out = dir.join("out");
     let o = hvs_robot(&config, &out, &["--dry-run", "--duration", "1"])
         .output()
@@ -1557,6 +1687,8 @@ fn a_dry_run_replays_recorded_frames() {
         dry_run: false,
         speed_scale: 1.0,
         duration_secs: None,
+        power_on: false,
+        unlock_protective_stop: false,
     };
     let e = RobotSession::connect(&loaded, options, Arc::new(AtomicBool::new(false)))
         .unwrap_err()

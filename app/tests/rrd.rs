@@ -436,15 +436,15 @@ fn a_batch_records_its_failed_episodes() {
 fn a_robot_run_is_recorded() {
     let _serial = serial();
     let dir = temp_dir("robot");
-    let (mut emulator, _, rtde, secondary) = common::spawn_ur_emulator(30);
+    let (mut emulator, _, ports) = common::spawn_ur_emulator(30);
     let config = dir.join("robot.toml");
     std::fs::write(
         &config,
         format!(
             // A debug build on a loaded 2-core machine: the state may be 150 ms old (as in
             // tests/robot.rs).
-            "[arm]\nur = \"127.0.0.1\"\nrtde_port = {rtde}\nsecondary_port = {secondary}\n\
-             [safety]\nstale_state_s = 0.15\n"
+            "{}[safety]\nstale_state_s = 0.15\n",
+            ports.arm_section()
         ),
     )
     .unwrap();

@@ -133,6 +133,13 @@ pub trait Arm {
     fn set_epoch(&mut self, epoch: Instant) {
         let _ = epoch;
     }
+    /// The fraction of the commanded joint speeds the arm's controller applies now, in
+    /// [0, 1] (a UR's speed slider times its reduced-mode scaling), where it scales them
+    /// itself (default: none, the speeds are applied as sent). The base is scaled with it, so
+    /// that arm and base stay one motion.
+    fn speed_scaling(&self) -> Option<f64> {
+        None
+    }
 }
 
 /// Wheel odometry and (v, ω) commands of a differential base.
@@ -244,6 +251,9 @@ impl<A: Arm + ?Sized> Arm for Box<A> {
     }
     fn set_epoch(&mut self, epoch: Instant) {
         (**self).set_epoch(epoch);
+    }
+    fn speed_scaling(&self) -> Option<f64> {
+        (**self).speed_scaling()
     }
 }
 
@@ -425,6 +435,9 @@ impl<R: Robot> Arm for VelocityLimiter<R> {
         let (c, _) = saturate(&c, &self.limits)?;
         self.inner
             .command_joint_velocities(&c.fixed_rows::<ARM_DOF>(0).into_owned())
+    }
+    fn speed_scaling(&self) -> Option<f64> {
+        self.inner.speed_scaling()
     }
 }
 

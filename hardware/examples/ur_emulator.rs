@@ -3,10 +3,11 @@
 //!
 //! ```text
 //! cargo run -p hvs-hardware --example ur_emulator -- [--rtde-port P] [--secondary-port P]
-//!     [--series cb3|e-series] [--version MAJOR.MINOR.BUGFIX.BUILD] [--refuse-protocol]
-//!     [--seconds S]
+//!     [--dashboard-port P] [--series cb3|e-series] [--version MAJOR.MINOR.BUGFIX.BUILD]
+//!     [--refuse-protocol] [--seconds S]
 //! ```
-//! Defaults: RTDE on 30004, secondary interface on 30002 (0: any free port), e-Series 5.11.6.
+//! Defaults: RTDE on 30004, secondary interface on 30002, Dashboard server on 29999 (0: any
+//! free port), e-Series 5.11.6.
 
 use std::time::{Duration, Instant};
 
@@ -20,8 +21,8 @@ use hvs_hardware::ur::{
 fn usage(problem: &str) -> ! {
     eprintln!("ur_emulator: {problem}");
     eprintln!(
-        "usage: ur_emulator [--rtde-port P] [--secondary-port P] [--series cb3|e-series] \
-         [--version A.B.C.D] [--refuse-protocol] [--seconds S]"
+        "usage: ur_emulator [--rtde-port P] [--secondary-port P] [--dashboard-port P] \
+         [--series cb3|e-series] [--version A.B.C.D] [--refuse-protocol] [--seconds S]"
     );
     std::process::exit(2);
 }
@@ -50,6 +51,11 @@ fn main() {
         match arg.as_str() {
             "--rtde-port" => {
                 config.rtde_port = value().parse().unwrap_or_else(|_| usage("bad --rtde-port"));
+            }
+            "--dashboard-port" => {
+                config.dashboard_port = value()
+                    .parse()
+                    .unwrap_or_else(|_| usage("bad --dashboard-port"));
             }
             "--secondary-port" => {
                 config.secondary_port = value()
@@ -87,9 +93,11 @@ fn main() {
         }
     };
     println!(
-        "ur_emulator: RTDE on {}, secondary interface on {}, controller {} ({} Hz)",
+        "ur_emulator: RTDE on {}, secondary interface on {}, Dashboard server on {}, controller \
+         {} ({} Hz)",
         emulator.rtde_addr(),
         emulator.secondary_addr(),
+        emulator.dashboard_addr(),
         emulator.version(),
         emulator.version().rtde_rate_hz()
     );

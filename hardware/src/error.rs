@@ -449,6 +449,15 @@ pub enum Error {
         /// What is wrong.
         message: String,
     },
+    /// The UR Dashboard server answered what its manual does not give, or the controller did
+    /// not reach the state asked for.
+    #[error("UR Dashboard server at {peer}: {message}")]
+    Dashboard {
+        /// The server's address.
+        peer: String,
+        /// What is wrong.
+        message: String,
+    },
     /// The gripper reports a fault (`FLT`).
     #[error("the gripper reports fault 0x{code:02X}: {meaning}")]
     GripperFault {
@@ -502,7 +511,8 @@ impl Error {
             | Error::Decode { .. }
             | Error::InvalidMessage { .. }
             | Error::Image { .. }
-            | Error::GripperReply { .. } => K::Protocol,
+            | Error::GripperReply { .. }
+            | Error::Dashboard { .. } => K::Protocol,
             Error::Refused { .. } | Error::ProtocolVersionRefused { .. } => K::Refused,
             _ => K::Other,
         }
@@ -530,3 +540,12 @@ impl Error {
 
 /// Result with [`Error`].
 pub type Result<T, E = Error> = std::result::Result<T, E>;
+
+/// Whether a socket error is a read or write time-out (a blocking socket's `TimedOut`, or
+/// `WouldBlock` where the platform reports that).
+pub(crate) fn timed_out(e: &io::Error) -> bool {
+    matches!(
+        e.kind(),
+        io::ErrorKind::WouldBlock | io::ErrorKind::TimedOut
+    )
+}

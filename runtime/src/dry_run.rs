@@ -63,6 +63,10 @@ impl<A: Arm> Arm for DryRun<A> {
     fn set_epoch(&mut self, epoch: Instant) {
         self.inner.set_epoch(epoch);
     }
+
+    fn speed_scaling(&self) -> Option<f64> {
+        self.inner.speed_scaling()
+    }
 }
 
 impl<B: MobileBase> MobileBase for DryRun<B> {

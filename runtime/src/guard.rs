@@ -155,6 +155,10 @@ impl<A: Arm> Arm for JointLimitGuard<A> {
     fn set_epoch(&mut self, epoch: Instant) {
         self.inner.set_epoch(epoch);
     }
+
+    fn speed_scaling(&self) -> Option<f64> {
+        self.inner.speed_scaling()
+    }
 }
 
 #[cfg(test)]

@@ -26,6 +26,8 @@ pub struct PeriodRecord {
     pub frame_to_command_ms: Option<f64>,
     /// From the command going out to the controller reporting it taken (ms).
     pub command_to_controller_ms: Option<f64>,
+    /// The arm controller's speed scaling in the period ([`hvs_control::robot::Arm::speed_scaling`]).
+    pub speed_scaling: Option<f64>,
 }
 
 /// Running statistics of the arm's tracking, sampled every real-time slice.

@@ -206,6 +206,10 @@ impl Arm for RigRobot<'_> {
         self.sent = Some((*velocities, Instant::now()));
         Ok(())
     }
+
+    fn speed_scaling(&self) -> Option<f64> {
+        self.arm.speed_scaling()
+    }
 }
 
 impl MobileBase for RigRobot<'_> {
@@ -215,7 +219,16 @@ impl MobileBase for RigRobot<'_> {
         Ok(o)
     }
 
+    /// The base command times the arm's [`Arm::speed_scaling`]: the arm's controller scales
+    /// the arm's part of the command (a UR's speed slider), and the base follows, so the
+    /// whole-body command keeps its direction.
     fn command_base_velocity(&mut self, v: f64, omega: f64) -> Result<()> {
+        let s = self
+            .arm
+            .speed_scaling()
+            .filter(|s| s.is_finite())
+            .map_or(1.0, |s| s.clamp(0.0, 1.0));
+        let (v, omega) = (v * s, omega * s);
         self.base.command_base_velocity(v, omega)?;
         self.base_command = Some((v, omega));
         Ok(())

@@ -362,6 +362,7 @@ impl<'r> Runner<'r> {
                     _ => None,
                 },
                 command_to_controller_ms: None,
+                speed_scaling: self.rig.arm.speed_scaling(),
             };
             if let Some(at) = sent_at
                 && let Some(taken) = self
@@ -428,10 +429,16 @@ impl<'r> Runner<'r> {
             let joints = rig.arm.joint_state()?;
             let odometry = rig.base.odometry()?;
             *measured = Some((joints, odometry));
+            // What the controller was asked to do: the speeds sent, times its own scaling.
+            let scaling = rig
+                .arm
+                .speed_scaling()
+                .filter(|s| s.is_finite())
+                .unwrap_or(1.0);
             let commanded = rig
                 .arm
                 .last_sent()
-                .map_or(ArmJoints::zeros(), |s| s.velocities);
+                .map_or(ArmJoints::zeros(), |s| s.velocities * scaling);
             tracking.sample_speed((commanded - joints.velocities).norm());
             if let Some(plant) = &mut rig.plant {
                 let odometry = BaseOdometry {

@@ -281,13 +281,14 @@ pub fn run_robot(args: &EmulateRobotArgs, out: &mut dyn Write) -> anyhow::Result
     writeln!(
         out,
         "hvs emulate robot: scenario `{}`; UR ({} controller {}) RTDE on {}, secondary \
-         interface on {}, Robotiq URCap on {}; the base: {}; the camera on {} ({}x{} mono8 at \
-         {} Hz)",
+         interface on {}, Dashboard server on {}, Robotiq URCap on {}; the base: {}; the \
+         camera on {} ({}x{} mono8 at {} Hz)",
         scenario.name,
         args.ur.series,
         emulator.ur().version(),
         emulator.ur().rtde_addr(),
         emulator.ur().secondary_addr(),
+        emulator.ur().dashboard_addr(),
         emulator.robotiq().addr(),
         args.base.describe(),
         args.camera_topic,

@@ -103,6 +103,7 @@ impl UrControllerArgs {
         };
         config.rtde_port = self.rtde_port;
         config.secondary_port = self.secondary_port;
+        config.dashboard_port = self.dashboard_port;
         if !hvs_assets::UR_MODELS.contains(&self.arm.as_str()) {
             anyhow::bail!(
                 "--arm `{}`: expected one of {}",
@@ -160,12 +161,13 @@ pub fn run(args: &EmulateUrArgs, out: &mut dyn Write) -> anyhow::Result<()> {
     let robotiq = args.ur.robotiq(args.bind, fingers)?;
     writeln!(
         out,
-        "hvs emulate ur: {} controller {}, RTDE on {}, secondary interface on {}, Robotiq URCap \
-         on {}, arm: {} {}",
+        "hvs emulate ur: {} controller {}, RTDE on {}, secondary interface on {}, Dashboard \
+         server on {}, Robotiq URCap on {}, arm: {} {}",
         args.ur.series,
         emulator.version(),
         emulator.rtde_addr(),
         emulator.secondary_addr(),
+        emulator.dashboard_addr(),
         robotiq.addr(),
         args.ur.arm,
         if args.sim.is_some() {

@@ -108,6 +108,8 @@ pub fn collect(
         ConnectOptions {
             dry_run: options.dry_run,
             speed_scale: c.safety.max_speed_scale,
+            power_on: false,
+            unlock_protective_stop: false,
         },
     )?;
     let model = connected.model.clone();

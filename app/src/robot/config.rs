@@ -60,6 +60,13 @@ pub struct ArmSection {
     /// Secondary interface port (default: 30002).
     #[serde(default = "default_secondary_port")]
     pub secondary_port: u16,
+    /// Check the controller through its Dashboard server before anything moves: Remote
+    /// Control, robot mode, safety status (default: true).
+    #[serde(default = "default_true")]
+    pub dashboard: bool,
+    /// Dashboard server port (default: 29999).
+    #[serde(default = "default_dashboard_port")]
+    pub dashboard_port: u16,
     /// The controller-side watchdog: the arm stops when no command came for `1 / watchdog_hz`
     /// seconds (default: 10).
     #[serde(default = "default_watchdog_hz")]
@@ -71,6 +78,12 @@ pub struct ArmSection {
 
 fn default_rtde_port() -> u16 {
     30004
+}
+fn default_true() -> bool {
+    true
+}
+fn default_dashboard_port() -> u16 {
+    hvs_hardware::ur::DASHBOARD_PORT
 }
 fn default_secondary_port() -> u16 {
     30002

@@ -17,7 +17,7 @@ use anyhow::{Context, bail};
 use hvs_control::kinematics::{ARM_DOF, ArmJoints, LinkNames, MobileManipulator};
 use hvs_control::robot::{Arm, Camera, Gripper, MobileBase};
 use hvs_hardware::ros2::{BaseConfig, CameraConfig, NodeConfig, RosBase, RosCamera, RosNode};
-use hvs_hardware::ur::{UrArm, UrArmConfig};
+use hvs_hardware::ur::{DashboardClient, RobotMode, SafetyMode, UrArm, UrArmConfig};
 use hvs_runtime::{DryRun, JointLimitGuard, Rig, TruthSource};
 use hvs_sim::{Mirror, Scenario, SimHandle, Simulation};
 
@@ -34,6 +34,10 @@ pub struct ConnectOptions {
     pub dry_run: bool,
     /// Every joint speed limit times this, in (0, 1].
     pub speed_scale: f64,
+    /// Power the arm on and release its brakes when they are not (live runs only).
+    pub power_on: bool,
+    /// Unlock a protective stop the arm is in (live runs only; after saying it was there).
+    pub unlock_protective_stop: bool,
 }
 
 /// The robot of a robot.toml, connected.
@@ -61,6 +65,9 @@ pub struct Connected {
     /// The gripper, for people (`"Robotiq 2F-85 at 10.0.0.2:63352, activated in 1.2 s"`), or
     /// none.
     pub gripper: Option<String>,
+    /// The controller as its Dashboard server described it, and what was done to it, for
+    /// people; none with `[arm] dashboard = false`.
+    pub controller_status: Option<String>,
 }
 
 impl std::fmt::Debug for Connected {
@@ -87,6 +94,11 @@ pub fn connect(loaded: &LoadedConfig, options: ConnectOptions) -> anyhow::Result
     let c = &loaded.config;
     let model = MobileManipulator::from_urdf(&loaded.robot, &LinkNames::default())
         .with_context(|| format!("the robot description {}", loaded.robot_source))?;
+    let controller_status = if c.arm.dashboard {
+        Some(prepare_controller(c, options)?)
+    } else {
+        None
+    };
     let (ur, q0, address) = ur_arm(c, &model, options)?;
     let guard = joint_guard(c, &model);
     let mut scenario = loaded.scenario.clone();
@@ -134,7 +146,103 @@ pub fn connect(loaded: &LoadedConfig, options: ConnectOptions) -> anyhow::Result
         guard,
         real_base: c.base.source != BaseSource::Sim,
         gripper: gripper_note,
+        controller_status,
     })
+}
+
+/// How long the Dashboard server may take to answer (s).
+const DASHBOARD_TIMEOUT_S: f64 = 2.0;
+/// How long powering on and releasing the brakes, or unlocking a protective stop, may take (s).
+const CONTROLLER_ACTION_S: f64 = 30.0;
+
+/// Checks the UR controller through its Dashboard server before anything is uploaded or
+/// moves, and in a live run puts it in a state to run when robot.toml's user asked: Remote
+/// Control (e-Series), robot mode `RUNNING` (`--power-on`), safety status normal or reduced
+/// (`--unlock-protective-stop` for a protective stop). A dry run only reports. Returns the
+/// controller's state for people.
+fn prepare_controller(c: &RobotConfig, options: ConnectOptions) -> anyhow::Result<String> {
+    let host = &c.arm.ur;
+    let addr = format!("{host}:{}", c.arm.dashboard_port);
+    let dashboard_error = |e: hvs_hardware::Error| {
+        anyhow::anyhow!(
+            "UR Dashboard server at {addr}: {e} (its checks are skipped with [arm] dashboard = \
+             false)"
+        )
+    };
+    let mut d = DashboardClient::connect(
+        host,
+        c.arm.dashboard_port,
+        Duration::from_secs_f64(DASHBOARD_TIMEOUT_S),
+    )
+    .map_err(dashboard_error)?;
+    let before = d.status().map_err(dashboard_error)?;
+    let mut done = Vec::new();
+    let live = !options.dry_run;
+    if live && before.remote_control == Some(false) {
+        bail!(
+            "the UR at {host} is in Local Control: nothing can be started from this computer. \
+             On the teach pendant switch it to Remote Control (the Local/Remote toggle at the top \
+             right, shown once Settings > System > Remote Control is enabled)"
+        );
+    }
+    let action = Duration::from_secs_f64(CONTROLLER_ACTION_S);
+    match before.safety_status {
+        SafetyMode::Normal | SafetyMode::Reduced => {}
+        SafetyMode::ProtectiveStop if live && options.unlock_protective_stop => {
+            d.unlock_protective_stop(action).map_err(dashboard_error)?;
+            done.push("the protective stop it was in unlocked, as asked".to_owned());
+        }
+        SafetyMode::ProtectiveStop if live => bail!(
+            "the UR at {host} is in a protective stop: it stopped itself (a collision, a force, \
+             speed or joint limit; the pendant's log says which). Inspect the cause, then unlock \
+             it at the pendant, or pass --unlock-protective-stop"
+        ),
+        other if live => bail!(
+            "the UR at {host} reports safety status {}: release it at the cell first (an \
+             emergency stop button, a safeguard input), then confirm at the pendant",
+            other.name()
+        ),
+        _ => {}
+    }
+    match before.robot_mode {
+        RobotMode::Running => {}
+        RobotMode::PowerOff | RobotMode::PowerOn | RobotMode::Idle if live && options.power_on => {
+            let took = d.power_on(action).map_err(dashboard_error)?;
+            done.push(format!(
+                "powered on and brakes released in {:.1} s, as asked",
+                took.as_secs_f64()
+            ));
+        }
+        mode @ (RobotMode::PowerOff | RobotMode::PowerOn | RobotMode::Idle) if live => bail!(
+            "the UR at {host} is not running (robot mode {}): power it on and release its brakes \
+             at the pendant, or pass --power-on (the arm moves slightly as the brakes release)",
+            mode.name()
+        ),
+        mode if live => bail!("the UR at {host} cannot run: robot mode {}", mode.name()),
+        _ => {}
+    }
+    let now = if done.is_empty() {
+        before
+    } else {
+        d.status().map_err(dashboard_error)?
+    };
+    let remote = match now.remote_control {
+        Some(true) => ", Remote Control",
+        Some(false) => ", Local Control",
+        None => "",
+    };
+    let mut note = format!(
+        "{}, robot mode {}, safety {}{remote}, program {}",
+        now.polyscope,
+        now.robot_mode.name(),
+        now.safety_status.name(),
+        now.program_state
+    );
+    for d in done {
+        note.push_str("; ");
+        note.push_str(&d);
+    }
+    Ok(note)
 }
 
 /// Connects to the UR of `c` (read-only in a dry run: no program is uploaded), every joint

@@ -42,6 +42,18 @@ fn spread(values: impl Iterator<Item = f64>) -> Value {
     json!({ "count": v.len(), "median": at(0.5), "p95": at(0.95), "max": at(1.0) })
 }
 
+/// The speed scaling's smallest, median and last values over the periods, if the arm reports
+/// one.
+fn scaling(periods: &[PeriodRecord]) -> Value {
+    let v: Vec<f64> = periods.iter().filter_map(|p| p.speed_scaling).collect();
+    let Some(&last) = v.last() else {
+        return Value::Null;
+    };
+    let mut sorted = v.clone();
+    sorted.sort_by(f64::total_cmp);
+    json!({ "min": sorted[0], "median": sorted[sorted.len() / 2], "last": last })
+}
+
 /// The robot's part of `summary.json`.
 fn summary_of(
     info: &RobotInfo,
@@ -64,6 +76,9 @@ fn summary_of(
         },
         "arm_tracking": tracking,
         "commands_sent": periods.iter().filter(|p| p.sequence.is_some()).count(),
+        // The arm controller's speed slider: it scaled the arm's part of every command, and
+        // hvs scaled the base's with it.
+        "speed_scaling": scaling(periods),
         "twin": info.twin,
         "truth": truth.describe(),
     })
@@ -221,6 +236,8 @@ pub fn run(args: &RobotArgs, out: &mut dyn Write) -> anyhow::Result<Outcome> {
         dry_run: args.dry_run,
         speed_scale,
         duration_secs: args.duration,
+        power_on: args.power_on,
+        unlock_protective_stop: args.unlock_protective_stop,
     };
     let session = RobotSession::connect(&loaded, options, interrupt)?;
     let info = session.info();
@@ -245,6 +262,9 @@ pub fn run(args: &RobotArgs, out: &mut dyn Write) -> anyhow::Result<Outcome> {
         }
     )?;
     writeln!(out, "  robot: {}", loaded.robot_source)?;
+    if let Some(status) = &info.controller_status {
+        writeln!(out, "  Dashboard: {status}")?;
+    }
     writeln!(
         out,
         "  gripper: {}",
@@ -317,6 +337,16 @@ pub fn run(args: &RobotArgs, out: &mut dyn Write) -> anyhow::Result<Outcome> {
         )?;
     }
     let summary = robot_summary(&run);
+    if let Some(min) = summary["speed_scaling"]["min"].as_f64()
+        && min < 0.999
+    {
+        writeln!(
+            out,
+            "  the controller's speed slider: down to {:.0} % (the arm's speeds and, with them, \
+             the base's scaled)",
+            min * 100.0
+        )?;
+    }
     let median = |key: &str| summary["latency_ms"][key]["median"].as_f64();
     writeln!(
         out,

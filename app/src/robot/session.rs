@@ -26,6 +26,10 @@ pub struct SessionOptions {
     pub speed_scale: f64,
     /// End after this long (s).
     pub duration_secs: Option<f64>,
+    /// Power the arm on and release its brakes when they are not.
+    pub power_on: bool,
+    /// Unlock a protective stop the arm is in.
+    pub unlock_protective_stop: bool,
 }
 
 /// What a finished run hands back.
@@ -62,6 +66,8 @@ pub struct RobotInfo {
     pub twin: bool,
     /// The gripper, for people, or none.
     pub gripper: Option<String>,
+    /// The controller as its Dashboard server described it, for people, or none.
+    pub controller_status: Option<String>,
 }
 
 /// A connected robot, ready to run.
@@ -97,6 +103,8 @@ impl RobotSession {
             ConnectOptions {
                 dry_run: options.dry_run,
                 speed_scale: options.speed_scale,
+                power_on: options.power_on,
+                unlock_protective_stop: options.unlock_protective_stop,
             },
         )?;
         let model = &connected.model;
@@ -162,6 +170,7 @@ impl RobotSession {
             real_base: self.connected.real_base,
             twin: self.connected.twin.is_some(),
             gripper: self.connected.gripper.clone(),
+            controller_status: self.connected.controller_status.clone(),
         }
     }
 

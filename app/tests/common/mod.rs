@@ -4,12 +4,37 @@
 use std::io::BufRead;
 use std::process::{Child, Command, Stdio};
 
+/// The ports an emulator serves on.
+#[derive(Debug, Clone, Copy)]
+pub struct Ports {
+    pub rtde: u16,
+    pub secondary: u16,
+    pub dashboard: u16,
+}
+
+impl Ports {
+    /// robot.toml's `[arm]` for them.
+    pub fn arm_section(&self) -> String {
+        format!(
+            "[arm]\nur = \"127.0.0.1\"\nrtde_port = {}\nsecondary_port = {}\ndashboard_port = {}\n",
+            self.rtde, self.secondary, self.dashboard
+        )
+    }
+}
+
 /// `hvs emulate ur --sim` on free loopback ports for `seconds`, as its own process; returns it,
-/// its first line and its RTDE and secondary-interface ports (read from that line).
-pub fn spawn_ur_emulator(seconds: u32) -> (Child, String, u16, u16) {
+/// its first line and its ports (read from that line).
+pub fn spawn_ur_emulator(seconds: u32) -> (Child, String, Ports) {
     let mut child = Command::new(env!("CARGO_BIN_EXE_hvs"))
         .args(["emulate", "ur", "--sim", "--rtde-port", "0"])
-        .args(["--secondary-port", "0", "--robotiq-port", "0"])
+        .args([
+            "--secondary-port",
+            "0",
+            "--robotiq-port",
+            "0",
+            "--dashboard-port",
+            "0",
+        ])
         .args(["--seconds", &seconds.to_string()])
         .stdout(Stdio::piped())
         .spawn()
@@ -23,9 +48,10 @@ pub fn spawn_ur_emulator(seconds: u32) -> (Child, String, u16, u16) {
         let addr = rest.split([',', ' ', '\n']).next().unwrap();
         addr.rsplit(':').next().unwrap().parse().unwrap()
     };
-    let (rtde, secondary) = (
-        port_after("RTDE on "),
-        port_after("secondary interface on "),
-    );
-    (child, banner, rtde, secondary)
+    let ports = Ports {
+        rtde: port_after("RTDE on "),
+        secondary: port_after("secondary interface on "),
+        dashboard: port_after("Dashboard server on "),
+    };
+    (child, banner, ports)
 }

@@ -95,6 +95,15 @@ pub(crate) struct Controller {
     outboxes: HashMap<u64, Vec<TextMessage>>,
     events: Vec<EmulatorEvent>,
     pub frozen: bool,
+    /// e-Series: the pendant's Remote Control (Local: the Dashboard server refuses to move
+    /// the arm, and programs sent to the secondary interface are not run).
+    pub remote_control: bool,
+    /// When the last protective stop began (the Dashboard server refuses to unlock it for
+    /// 5 s after, as a controller does).
+    pub protective_stop_at: Option<Instant>,
+    /// A robot mode the controller reaches at a time (power on → idle, brake release →
+    /// running take a while).
+    pub pending_mode: Option<(RobotMode, Instant)>,
 }
 
 impl Controller {
@@ -128,6 +137,9 @@ impl Controller {
             outboxes: HashMap::new(),
             events: Vec::new(),
             frozen: false,
+            remote_control: true,
+            protective_stop_at: None,
+            pending_mode: None,
         }
     }
 
@@ -264,6 +276,15 @@ impl Controller {
     }
 
     /// A program (or one-line command) from the secondary interface.
+    pub fn set_speed_slider(&mut self, fraction: f64) {
+        self.speed_slider = fraction.clamp(0.0, 1.0);
+    }
+
+    /// Whether a program is running (`PLAYING`).
+    pub fn program_running(&self) -> bool {
+        matches!(self.program, Program::Hvs { .. })
+    }
+
     pub fn load_program(&mut self, text: &str, now: Instant) {
         let first = text.lines().next().unwrap_or("").trim();
         let name = first
@@ -278,6 +299,14 @@ impl Controller {
             name: name.clone(),
             recognised,
         });
+        if !self.remote_control {
+            // e-Series in Local Control: the secondary interface's programs are not run.
+            self.broadcast(
+                &format!("`{name}` not run: the robot is in Local Control"),
+                WarningLevel::Warning,
+            );
+            return;
+        }
         // A new program (or command) replaces the running one, as on a real controller.
         if self.program != Program::None {
             self.stop_program(&format!("replaced by `{name}`"), now);
@@ -340,6 +369,9 @@ impl Controller {
     }
 
     pub fn set_safety_mode(&mut self, mode: SafetyMode, now: Instant) {
+        if mode == SafetyMode::ProtectiveStop && self.safety_mode != mode {
+            self.protective_stop_at = Some(now);
+        }
         self.safety_mode = mode;
         self.events
             .push(EmulatorEvent::SafetyModeChanged { at: now, mode });
@@ -360,6 +392,7 @@ impl Controller {
 
     pub fn set_robot_mode(&mut self, mode: RobotMode, now: Instant) {
         self.robot_mode = mode;
+        self.pending_mode = None;
         if mode != RobotMode::Running {
             self.arm.stop(SAFETY_STOP_DECELERATION);
             self.stop_program(&format!("robot mode {mode:?}"), now);
@@ -368,6 +401,11 @@ impl Controller {
 
     /// One controller cycle: the watchdog, the program's loop body, the arm.
     pub fn cycle(&mut self, now: Instant) {
+        if let Some((mode, at)) = self.pending_mode
+            && now >= at
+        {
+            self.set_robot_mode(mode, now);
+        }
         let dt = 1.0 / self.rate_hz;
         self.check_watchdog(now);
         if let Program::Hvs { paused: false, .. } = self.program {

@@ -17,6 +17,7 @@ pub use server::{EmulatorConfig, UrEmulator};
 mod arm;
 mod base;
 mod controller;
+mod dashboard_server;
 mod rtde_session;
 mod secondary_server;
 mod server;

@@ -28,8 +28,8 @@ use hvs_control::kinematics::{SerialChain, ur_robot};
 use super::arm::{ArmReading, EmulatedArm, KinematicArm};
 use super::controller::{Controller, EmulatorEvent};
 use super::rtde_session::Session;
-use super::secondary_server;
 use super::shared::Shared;
+use super::{dashboard_server, secondary_server};
 use crate::error::{Error, Result};
 use crate::rtde::ControllerVersion;
 use crate::ur::{RobotMode, RuntimeState, SafetyMode};
@@ -43,6 +43,8 @@ pub struct EmulatorConfig {
     pub rtde_port: u16,
     /// Secondary interface port (default: 30002; 0 picks a free one).
     pub secondary_port: u16,
+    /// Dashboard server port (default: 29999; 0 picks a free one).
+    pub dashboard_port: u16,
     /// The controller version it reports; 5.x streams at 500 Hz, 3.x at 125 Hz
     /// (default: e-Series 5.11.6).
     pub version: ControllerVersion,
@@ -64,6 +66,7 @@ impl EmulatorConfig {
             bind: IpAddr::V4(Ipv4Addr::LOCALHOST),
             rtde_port: crate::rtde::RTDE_PORT,
             secondary_port: crate::ur::SECONDARY_PORT,
+            dashboard_port: crate::ur::DASHBOARD_PORT,
             version: ControllerVersion::new(5, 11, 6, 108_249),
             refuse_protocol: false,
             initial_q: [0.0, -FRAC_PI_2, FRAC_PI_2, -FRAC_PI_2, -FRAC_PI_2, 0.0],
@@ -84,6 +87,7 @@ impl EmulatorConfig {
     pub fn on_free_ports(mut self) -> Self {
         self.rtde_port = 0;
         self.secondary_port = 0;
+        self.dashboard_port = 0;
         self
     }
 }
@@ -100,6 +104,7 @@ pub struct UrEmulator {
     shared: Arc<Shared>,
     rtde_addr: SocketAddr,
     secondary_addr: SocketAddr,
+    dashboard_addr: SocketAddr,
     threads: Vec<JoinHandle<()>>,
 }
 
@@ -177,6 +182,10 @@ impl UrEmulator {
         }
         let rtde = bind(SocketAddr::new(config.bind, config.rtde_port))?;
         let secondary = bind(SocketAddr::new(config.bind, config.secondary_port))?;
+        let dashboard = bind(SocketAddr::new(config.bind, config.dashboard_port))?;
+        let dashboard_addr = dashboard
+            .local_addr()
+            .map_err(|e| Error::io("reading the Dashboard port", &e))?;
         let rtde_addr = rtde
             .local_addr()
             .map_err(|e| Error::io("reading the RTDE port", &e))?;
@@ -214,10 +223,18 @@ impl UrEmulator {
                 secondary_server::serve(stream, &shared);
             });
         })?);
+        let s = shared.clone();
+        let model = config.arm_model.clone();
+        threads.push(spawn("emulator-dashboard", move || {
+            accept_loop(&dashboard, &s, move |stream, shared| {
+                dashboard_server::serve(stream, &shared, &model);
+            });
+        })?);
         Ok(Self {
             shared,
             rtde_addr,
             secondary_addr,
+            dashboard_addr,
             threads,
         })
     }
@@ -251,6 +268,32 @@ impl UrEmulator {
     /// Sets the robot mode; anything but `Running` stops the arm and the program.
     pub fn set_robot_mode(&self, mode: RobotMode) {
         self.shared.lock().set_robot_mode(mode, Instant::now());
+    }
+
+    /// The robot mode now.
+    pub fn robot_mode(&self) -> RobotMode {
+        self.shared.lock().robot_mode
+    }
+
+    /// The safety mode now.
+    pub fn safety_mode(&self) -> SafetyMode {
+        self.shared.lock().safety_mode
+    }
+
+    /// Moves the pendant's speed slider (0 to 1): `speed_scaling` reports it and `speedj`
+    /// speeds are scaled by it.
+    pub fn set_speed_slider(&self, fraction: f64) {
+        self.shared.lock().set_speed_slider(fraction);
+    }
+
+    /// e-Series: switches the pendant's Remote Control on or off (Local Control).
+    pub fn set_remote_control(&self, remote: bool) {
+        self.shared.lock().remote_control = remote;
+    }
+
+    /// Where the Dashboard server listens.
+    pub fn dashboard_addr(&self) -> SocketAddr {
+        self.dashboard_addr
     }
 
     /// Freezes the controller's connections (no package read or sent, sockets kept open, as

@@ -390,11 +390,7 @@ fn serve(stream: TcpStream, registers: &Mutex<Registers>, stop: &AtomicBool, act
                 }
             }
             Ok(_) => {}
-            Err(e)
-                if matches!(
-                    e.kind(),
-                    std::io::ErrorKind::WouldBlock | std::io::ErrorKind::TimedOut
-                ) => {}
+            Err(e) if crate::error::timed_out(&e) => {}
             Err(_) => return,
         }
     }

@@ -245,10 +245,7 @@ impl RobotiqGripper {
     }
 
     fn lost(&self, e: &std::io::Error, during: &'static str) -> Error {
-        if matches!(
-            e.kind(),
-            std::io::ErrorKind::WouldBlock | std::io::ErrorKind::TimedOut
-        ) {
+        if crate::error::timed_out(e) {
             Error::ReadTimeout {
                 peer: self.peer.clone(),
                 waiting_for: "a Robotiq reply",

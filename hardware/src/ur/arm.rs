@@ -669,6 +669,12 @@ impl Arm for UrArm {
         self.last_sent
     }
 
+    /// `speed_scaling` (the speed slider times any reduced-mode scaling): the controller
+    /// applies it to `speedj`.
+    fn speed_scaling(&self) -> Option<f64> {
+        self.state().ok().map(|s| s.speed_scaling)
+    }
+
     /// Waits for the first state in which the control program reports the last command's
     /// sequence number taken; no state within `timeout` is a stale arm state.
     fn confirm_command(&mut self, timeout: Duration) -> hvs_control::Result<Option<Instant>> {

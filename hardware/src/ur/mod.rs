@@ -2,6 +2,7 @@
 //! reads, and the [`UrArm`] driver.
 
 pub use arm::{CommandReport, StopHandle, UrArm, UrArmConfig, limit_speeds};
+pub use dashboard::{DASHBOARD_PORT, DashboardClient, DashboardStatus};
 pub use modes::{RobotMode, RuntimeState, SafetyMode};
 pub use program::{
     ACCELERATION_REGISTER, CONTROL_PROGRAM_TEMPLATE, DEFAULT_ACCELERATION, FIRST_SPEED_REGISTER,
@@ -13,6 +14,7 @@ pub use secondary::{SECONDARY_PORT, send_program};
 pub use state::{ArmState, check_output_recipe, output_names};
 
 mod arm;
+pub mod dashboard;
 mod modes;
 mod program;
 mod secondary;

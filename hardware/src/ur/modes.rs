@@ -66,6 +66,29 @@ impl RobotMode {
             Self::Unknown(code) => code,
         }
     }
+
+    /// The Dashboard server's name (`robotmode` answers `Robotmode: POWER_OFF`).
+    pub fn name(self) -> &'static str {
+        match self {
+            Self::NoController => "NO_CONTROLLER",
+            Self::Disconnected => "DISCONNECTED",
+            Self::ConfirmSafety => "CONFIRM_SAFETY",
+            Self::Booting => "BOOTING",
+            Self::PowerOff => "POWER_OFF",
+            Self::PowerOn => "POWER_ON",
+            Self::Idle => "IDLE",
+            Self::Backdrive => "BACKDRIVE",
+            Self::Running => "RUNNING",
+            Self::UpdatingFirmware => "UPDATING_FIRMWARE",
+            Self::WaitingPowerButton => "WAITING_POWER_BUTTON",
+            Self::Unknown(_) => "UNKNOWN",
+        }
+    }
+
+    /// The mode of a Dashboard name.
+    pub fn from_name(name: &str) -> Option<Self> {
+        (-1..=9).map(Self::from_i32).find(|m| m.name() == name)
+    }
 }
 
 /// `safety_mode` (RTDE `INT32`).
@@ -140,6 +163,31 @@ impl SafetyMode {
             Self::SystemThreePositionEnablingStop => 13,
             Self::Unknown(code) => code,
         }
+    }
+
+    /// The Dashboard server's name (`safetystatus` answers `Safetystatus: PROTECTIVE_STOP`).
+    pub fn name(self) -> &'static str {
+        match self {
+            Self::Normal => "NORMAL",
+            Self::Reduced => "REDUCED",
+            Self::ProtectiveStop => "PROTECTIVE_STOP",
+            Self::Recovery => "RECOVERY",
+            Self::SafeguardStop => "SAFEGUARD_STOP",
+            Self::SystemEmergencyStop => "SYSTEM_EMERGENCY_STOP",
+            Self::RobotEmergencyStop => "ROBOT_EMERGENCY_STOP",
+            Self::Violation => "VIOLATION",
+            Self::Fault => "FAULT",
+            Self::ValidateJointId => "VALIDATE_JOINT_ID",
+            Self::UndefinedSafetyMode => "UNDEFINED_SAFETY_MODE",
+            Self::AutomaticModeSafeguardStop => "AUTOMATIC_MODE_SAFEGUARD_STOP",
+            Self::SystemThreePositionEnablingStop => "SYSTEM_THREE_POSITION_ENABLING_STOP",
+            Self::Unknown(_) => "UNKNOWN",
+        }
+    }
+
+    /// The mode of a Dashboard name.
+    pub fn from_name(name: &str) -> Option<Self> {
+        (1..=13).map(Self::from_i32).find(|m| m.name() == name)
     }
 
     /// Normal or reduced: the arm may move.

@@ -9,6 +9,7 @@
 
 mod arm;
 mod common;
+mod dashboard;
 mod faults;
 mod handshake;
 mod robotiq;

@@ -16,7 +16,9 @@ source hardware/tests/python/common.sh
 venv="${HVS_RTDE_VENV:-/tmp/venv-rtde}"
 ensure_venv run.sh "$venv" "ur-rtde==${UR_RTDE_VERSION:-1.6.5}" "rtde_receive, rtde_io, script_client"
 
-cargo build -q --locked -p hvs-hardware --example ur_emulator --example ur_control_program
+# The same features as `cargo test --workspace --all-features` (.ci/run), which builds the
+# examples already: nothing is built again.
+cargo build -q --locked --workspace --all-features --examples
 target_dir=$(cargo_target_dir)
 examples="$target_dir/debug/examples"
 
@@ -37,7 +39,7 @@ trap cleanup EXIT
 status=0
 for series in e-series cb3; do
   log="$work/emulator-$series.log"
-  "$examples/ur_emulator" --rtde-port 30004 --secondary-port 0 --series "$series" > "$log" 2>&1 &
+  "$examples/ur_emulator" --rtde-port 30004 --secondary-port 0 --dashboard-port 0 --series "$series" > "$log" 2>&1 &
   emulator_pid=$!
   for _ in $(seq 100); do
     grep -q "^ur_emulator: RTDE on" "$log" && break
@@ -46,7 +48,9 @@ for series in e-series cb3; do
   done
   head -1 "$log"
   secondary_port=$(sed -n 's/.*secondary interface on 127\.0\.0\.1:\([0-9]*\).*/\1/p' "$log" | head -1)
-  if ! HVS_SERIES="$series" HVS_SECONDARY_PORT="$secondary_port" HVS_PROGRAM_FILE="$work/program.script" \
+  dashboard_port=$(sed -n 's/.*Dashboard server on 127\.0\.0\.1:\([0-9]*\).*/\1/p' "$log" | head -1)
+  if ! HVS_SERIES="$series" HVS_SECONDARY_PORT="$secondary_port" HVS_DASHBOARD_PORT="$dashboard_port" \
+    HVS_PROGRAM_FILE="$work/program.script" \
     timeout 60 "$venv/bin/python" hardware/tests/python/test_ur_rtde_interop.py; then
     status=1
   fi

@@ -15,7 +15,11 @@ What it checks:
   (sequence 42, mode 43, joint speeds 42..46), and the emulator acts on them: the arm moves,
   the program echoes the sequence in output_int_register_42 and its state in 43, which a
   second (upper-range) RTDEReceiveInterface reads;
-- mode 0 stops the arm; going silent trips the program's RTDE watchdog.
+- mode 0 stops the arm; going silent trips the program's RTDE watchdog;
+- DashboardClient (port HVS_DASHBOARD_PORT) reads the PolyScope version, robot mode, safety
+  status and (e-Series) Remote Control, powers the arm off, on and releases its brakes (robot
+  mode POWER_OFF, IDLE, RUNNING as a controller goes through them), closes the safety pop-up
+  and unlocks a protective stop.
 """
 
 import os
@@ -23,6 +27,7 @@ import sys
 import threading
 import time
 
+import dashboard_client
 import rtde_io
 import rtde_receive
 import script_client
@@ -30,6 +35,7 @@ import script_client
 HOST = "127.0.0.1"
 SERIES = os.environ.get("HVS_SERIES", "e-series")
 SECONDARY_PORT = int(os.environ.get("HVS_SECONDARY_PORT", "30002"))
+DASHBOARD_PORT = int(os.environ.get("HVS_DASHBOARD_PORT", "29999"))
 PROGRAM_FILE = os.environ.get("HVS_PROGRAM_FILE", "")
 
 # The hvs register map (hardware/README.md).
@@ -152,8 +158,34 @@ def test_interop():
         client.disconnect()
 
 
+def test_dashboard():
+    d = dashboard_client.DashboardClient(HOST, DASHBOARD_PORT)
+    d.connect()
+    assert d.isConnected()
+    version = d.polyscopeVersion()
+    major = "5" if SERIES == "e-series" else "3"
+    assert version.startswith(f"{major}."), version  # ur_rtde parses "URSoftware 5.11.6.108249 (...)"
+    assert d.robotmode() == "Robotmode: RUNNING", d.robotmode()
+    assert d.safetystatus() == "Safetystatus: NORMAL", d.safetystatus()
+    if SERIES == "e-series":
+        assert d.isInRemoteControl() is True
+    d.powerOff()
+    wait_for("power off", lambda: d.robotmode() == "Robotmode: POWER_OFF")
+    d.powerOn()
+    wait_for("idle after power on", lambda: d.robotmode() == "Robotmode: IDLE", timeout=5.0)
+    d.brakeRelease()
+    wait_for("running after brake release", lambda: d.robotmode() == "Robotmode: RUNNING", timeout=5.0)
+    d.closeSafetyPopup()
+    d.unlockProtectiveStop()
+    assert d.safetystatus() == "Safetystatus: NORMAL", d.safetystatus()
+    state = d.programState()
+    assert state.startswith(("STOPPED", "PLAYING")), state
+    print(f"  dashboard: {version}; {state}")
+    d.disconnect()
+
+
 def main():
-    tests = [test_interop]
+    tests = [test_interop, test_dashboard]
     passed = failed = 0
     for test in tests:
         try:

@@ -16,7 +16,9 @@ source hardware/tests/python/common.sh
 venv="${HVS_DDS_VENV:-/tmp/venv-dds}"
 ensure_venv dds/run.sh "$venv" "cyclonedds==${CYCLONEDDS_VERSION:-11.0.1}" cyclonedds.domain
 
-cargo build -q --locked -p hvs-hardware --example ros2_peer
+# The same features as `cargo test --workspace --all-features` (.ci/run), which builds the
+# examples already: nothing is built again.
+cargo build -q --locked --workspace --all-features --examples
 target_dir=$(cargo_target_dir)
 
 HVS_ROS2_PEER="$target_dir/debug/examples/ros2_peer" \
