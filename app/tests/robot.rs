@@ -1513,7 +1513,8 @@ fn with_every_device_remote_the_robot_runs_no_simulator_and_needs_no_adapter() {
 fn with_the_bottle_moved_the_robotiq_closes_on_nothing_and_the_run_is_not_a_grasp() {
     let _serial = serial();
     let dir = temp("moved");
-    // The robot starts 45 cm behind the grasp configuration (a short servo); the bottle stands
+    // The robot starts 15 cm behind the grasp configuration (at the pre-grasp pose: a short
+    // servo, 12.9 s to the grasp pose); the bottle stands
     // 30 cm along the table from where the goal expects it. hvs robot is told the scene (the
     // start), the goal is the paper's.
     let paper_text = hvs_assets::PAPER_SCENARIO_TOML;
@@ -1530,7 +1531,7 @@ fn with_the_bottle_moved_the_robotiq_closes_on_nothing_and_the_run_is_not_a_gras
         .find(|l| l.starts_with("joints = [2.88"))
         .unwrap();
     let text = paper_text
-        .replacen(start, "base = [0.0, -1.6, 1.5707963267948966]", 1)
+        .replacen(start, "base = [0.0, -1.3, 1.5707963267948966]", 1)
         .replacen(start_joints, goal_joints, 1)
         .replacen("position = [0.0, -0.30]", "position = [0.30, -0.30]", 1);
     let scenario_file = dir.join("moved.toml");
