@@ -7,8 +7,20 @@ use hvs_control::robot::{Camera, Frame};
 use crate::noise::ImageNoise;
 use hvs_control::distortion::Distortion;
 
-use crate::render::{Lens, Readback, RenderError, Renderer, SceneGeometry, Vertex};
+use crate::render::{
+    FrameInputs, Lens, MARKER_LEVELS, Readback, RenderError, Renderer, SceneGeometry, Vertex,
+};
 use crate::world::SimWorld;
+
+/// What one frame is drawn from ([`SimCamera::snapshot`]).
+#[derive(Debug, Clone)]
+pub struct FrameSnapshot {
+    vertices: Vec<Vertex>,
+    board: std::ops::Range<u32>,
+    world_from_camera: nalgebra::Isometry3<f64>,
+    corners: Option<[[f64; 2]; 16]>,
+    stamp_secs: f64,
+}
 
 /// hvs-control's [`Camera`] for the simulator. It renders with the scenario's true intrinsics
 /// and reports the controller's (`[controller]`, a calibration error when they differ); frames
@@ -123,20 +135,51 @@ impl SimCamera {
     /// on the grey levels; it is delivered after the latency ([`SimCamera::deliver`]), and the
     /// next [`Camera::latest_frame`] after that returns it.
     pub fn capture(&mut self, world: &SimWorld) -> Result<(), RenderError> {
+        let snapshot = self.snapshot(world)?;
+        self.capture_snapshot(snapshot)
+    }
+
+    /// What a frame of `world` now is drawn from: the scene's triangles where the bodies are,
+    /// the camera's pose, the marker's corners (cheap), so that the drawing
+    /// ([`SimCamera::capture_snapshot`]) can be done without the world: an emulator draws
+    /// outside its world's lock, so that its controller is not held up by the renderer.
+    pub fn snapshot(&mut self, world: &SimWorld) -> Result<FrameSnapshot, RenderError> {
+        let world_from_camera = world.camera_for_render()?;
+        let mut vertices = std::mem::take(&mut self.scratch);
+        let board = self.geometry.vertices(world, &mut vertices);
+        let corners = self.geometry.marker_corners(
+            &world.scenario().true_world_from_marker(),
+            &world_from_camera,
+            &self.true_intrinsics,
+        );
+        Ok(FrameSnapshot {
+            vertices,
+            board,
+            world_from_camera,
+            corners,
+            stamp_secs: world.time_secs(),
+        })
+    }
+
+    /// Draws a frame from `snapshot` and exposes it at the snapshot's time, as
+    /// [`SimCamera::capture`] does.
+    pub fn capture_snapshot(&mut self, snapshot: FrameSnapshot) -> Result<(), RenderError> {
         let readback = if self.keep_colour {
             Readback::GreyAndColour
         } else {
             Readback::Grey
         };
-        let camera = world.camera_for_render()?;
-        let mut frame = world.render_view_frame(
-            &self.geometry,
-            &mut self.renderer,
-            &camera,
-            &self.true_intrinsics,
-            &mut self.scratch,
-            readback,
-        )?;
+        let inputs = FrameInputs {
+            vertices: &snapshot.vertices,
+            board: snapshot.board.clone(),
+            world_from_camera: snapshot.world_from_camera,
+            intrinsics: self.true_intrinsics,
+            marker_corners_px: snapshot.corners,
+            marker_levels: MARKER_LEVELS,
+        };
+        let rendered = self.renderer.render_frame(&inputs, readback);
+        self.scratch = snapshot.vertices;
+        let mut frame = rendered?;
         if let Some(lens) = &self.lens {
             frame.grey = lens.remap_grey(&frame.grey);
             frame.colour = frame.colour.map(|c| lens.remap_rgb(&c));
@@ -168,7 +211,7 @@ impl SimCamera {
             }
         }
         self.sequence += 1;
-        let now = world.time_secs();
+        let now = snapshot.stamp_secs;
         self.in_flight.push_back((
             now + self.latency_secs,
             Frame {
@@ -204,21 +247,32 @@ impl SimCamera {
     /// nearest physics step), unless dropped (`drop_probability`) or after the camera failed
     /// (`fails_at_s`); returns how many were exposed.
     pub fn expose_due_frames(&mut self, world: &SimWorld) -> Result<usize, RenderError> {
+        let due = self.due_snapshots(world)?;
+        let exposed = due.len();
+        for snapshot in due {
+            self.capture_snapshot(snapshot)?;
+        }
+        Ok(exposed)
+    }
+
+    /// The snapshots of the frames due by the world's time now, as
+    /// [`SimCamera::expose_due_frames`] would expose them; draw each with
+    /// [`SimCamera::capture_snapshot`].
+    pub fn due_snapshots(&mut self, world: &SimWorld) -> Result<Vec<FrameSnapshot>, RenderError> {
         let camera = &world.scenario().camera;
         let (rate, drop_p, fails_at) = (camera.rate_hz, camera.drop_probability, camera.fails_at_s);
         let t = world.time_secs();
         let half_step = 0.5 * world.step_secs();
-        let mut exposed = 0;
+        let mut due = Vec::new();
         while self.next_frame as f64 / rate <= t + half_step {
             self.next_frame += 1;
             let dropped = drop_p > 0.0 && self.drops.uniform() < drop_p;
             if dropped || fails_at.is_some_and(|f| t >= f) {
                 continue;
             }
-            self.capture(world)?;
-            exposed += 1;
+            due.push(self.snapshot(world)?);
         }
-        Ok(exposed)
+        Ok(due)
     }
 
     /// The renderer's adapter.

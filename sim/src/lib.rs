@@ -11,7 +11,7 @@
 //!
 //! Rapier uses glam (f32) inside; conversions to hvs-control's nalgebra happen in `convert` only.
 
-pub use camera::SimCamera;
+pub use camera::{FrameSnapshot, SimCamera};
 pub use error::{Error, Result};
 pub use scenario::{Scenario, WheelJoints, randomize};
 pub use simulation::{

@@ -213,13 +213,18 @@ impl CameraServer {
             .spawn(move || -> anyhow::Result<()> {
                 while !stop_flag.load(Ordering::Acquire) {
                     std::thread::sleep(CAMERA_POLL);
-                    let (frame, now) = {
+                    // What the due frames show is taken under the world's lock; they are drawn
+                    // outside it, so that the controller and the base, which step the same
+                    // world, are not held up by the renderer (tens of milliseconds a frame).
+                    let (due, now) = {
                         let sim = world.lock();
-                        let now = sim.world.time_secs();
-                        camera.expose_due_frames(&sim.world)?;
-                        camera.deliver(now);
-                        (camera.latest_frame()?, now)
+                        (camera.due_snapshots(&sim.world)?, sim.world.time_secs())
                     };
+                    for snapshot in due {
+                        camera.capture_snapshot(snapshot)?;
+                    }
+                    camera.deliver(now);
+                    let frame = camera.latest_frame()?;
                     if let Some(frame) = frame
                         && !pause.load(Ordering::Acquire)
                     {

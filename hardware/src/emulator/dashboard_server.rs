@@ -60,7 +60,9 @@ fn answer(shared: &Shared, command: &str, model: &str) -> (String, bool) {
     let text = match command {
         "PolyscopeVersion" => format!("URSoftware {} (Jan 01 2024)", c.version),
         "robotmode" => format!("Robotmode: {}", c.robot_mode.name()),
-        "safetystatus" => format!("Safetystatus: {}", c.safety_mode.name()),
+        "safetystatus" if e_series || c.version.minor >= 11 => {
+            format!("Safetystatus: {}", c.safety_mode.name())
+        }
         "safetymode" => format!("Safetymode: {}", c.safety_mode.name()),
         "is in remote control" if e_series => c.remote_control.to_string(),
         "programState" => {

@@ -150,11 +150,16 @@ impl DashboardClient {
             .ok_or_else(|| self.unexpected("robotmode", &answer))
     }
 
-    /// `safetystatus`.
+    /// `safetystatus` (`safetymode` on controllers older than it: CB3 before 3.11).
     pub fn safety_status(&mut self) -> Result<SafetyMode> {
-        let answer = self.request("safetystatus")?;
+        let mut answer = self.request("safetystatus")?;
+        let mut prefix = "Safetystatus: ";
+        if answer.starts_with("could not understand") {
+            answer = self.request("safetymode")?;
+            prefix = "Safetymode: ";
+        }
         answer
-            .strip_prefix("Safetystatus: ")
+            .strip_prefix(prefix)
             .and_then(SafetyMode::from_name)
             .ok_or_else(|| self.unexpected("safetystatus", &answer))
     }

@@ -6,6 +6,7 @@ use std::io::Write;
 use std::time::{Duration, Instant};
 
 use hvs_hardware::emulator::{EmulatorConfig, UrEmulator};
+use hvs_hardware::rtde::ControllerVersion;
 use hvs_hardware::ur::{DashboardClient, RobotMode, SafetyMode};
 
 const TIMEOUT: Duration = Duration::from_secs(2);
@@ -65,7 +66,7 @@ fn the_controller_is_read_and_powered_up_as_a_pendant_shows_it() {
     assert_eq!(d.request("quit").unwrap(), "Disconnected");
     e.shutdown();
 
-    // A CB3 has no Remote Control.
+    // A CB3 has no Remote Control; one before 3.11 no `safetystatus` (`safetymode` instead).
     let e = UrEmulator::start(&EmulatorConfig::cb3().on_free_ports()).unwrap();
     let s = client(&e).status().unwrap();
     assert!(
@@ -74,6 +75,18 @@ fn the_controller_is_read_and_powered_up_as_a_pendant_shows_it() {
         s.polyscope
     );
     assert_eq!(s.remote_control, None);
+    e.shutdown();
+    let mut config = EmulatorConfig::cb3().on_free_ports();
+    config.version = ControllerVersion::new(3, 10, 0, 0);
+    let e = UrEmulator::start(&config).unwrap();
+    let mut d = client(&e);
+    assert!(
+        d.request("safetystatus")
+            .unwrap()
+            .starts_with("could not understand")
+    );
+    e.set_safety_mode(SafetyMode::ProtectiveStop);
+    assert_eq!(d.safety_status().unwrap(), SafetyMode::ProtectiveStop);
     e.shutdown();
 }
 
