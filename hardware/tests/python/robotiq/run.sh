@@ -15,8 +15,10 @@ source hardware/tests/python/common.sh
 venv="${HVS_ROBOTIQ_VENV:-/tmp/venv-robotiq}"
 ensure_venv robotiq/run.sh "$venv" "pyrobotiqur==${PYROBOTIQUR_VERSION:-0.2.2}" pyrobotiqur
 
-# The same features as `cargo test --workspace --all-features` (.ci/run): nothing is built again.
-cargo build -q --locked --workspace --all-features
+# The binary `cargo test --workspace --all-features` (.ci/run) builds for its tests: nothing is
+# built again. (A `cargo build` resolves features without the dev-dependencies, and rebuilt
+# the Rerun SDK's dependencies: minutes in a cold CI run.)
+cargo test -q --locked --workspace --all-features --no-run
 target_dir=$(cargo_target_dir)
 
 HVS_BIN="$target_dir/debug/hvs" timeout 180 "$venv/bin/python" \
