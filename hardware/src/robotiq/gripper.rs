@@ -2,7 +2,7 @@
 //! the UR controller (port 63352), as an [`hvs_control::robot::Gripper`].
 
 use std::io::{BufRead, BufReader, Write};
-use std::net::{TcpStream, ToSocketAddrs};
+use std::net::TcpStream;
 use std::sync::{Mutex, PoisonError};
 use std::time::{Duration, Instant};
 
@@ -11,6 +11,7 @@ use hvs_control::{DeviceFault, DeviceKind, FaultKind};
 
 use super::protocol::{Command, ObjectStatus, Status, Var, fault_meaning, parse_get_reply};
 use crate::error::{Error, Result};
+use crate::rtde::connect_tcp;
 
 /// The URCap's port.
 pub const ROBOTIQ_PORT: u16 = 63352;
@@ -152,38 +153,16 @@ impl RobotiqGripper {
     /// Connects to the URCap and, unless it is active already or `config.activate` is false,
     /// activates the gripper (it moves: a full stroke).
     pub fn connect(config: RobotiqConfig) -> Result<Self> {
-        let addr = format!("{}:{}", config.host, config.port);
-        let socket = addr
-            .to_socket_addrs()
-            .map_err(|e| Error::Resolve {
-                host: config.host.clone(),
-                message: e.to_string(),
-            })?
-            .next()
-            .ok_or_else(|| Error::Resolve {
-                host: config.host.clone(),
-                message: "no address".into(),
-            })?;
-        let stream = TcpStream::connect_timeout(&socket, config.reply_timeout).map_err(|e| {
-            if e.kind() == std::io::ErrorKind::TimedOut {
-                Error::ConnectTimeout {
-                    what: "Robotiq URCap",
-                    addr: addr.clone(),
-                    timeout_ms: config.reply_timeout.as_millis() as u64,
-                }
-            } else {
-                Error::Connect {
-                    what: "Robotiq URCap",
-                    addr: addr.clone(),
-                    kind: e.kind(),
-                    message: e.to_string(),
-                }
-            }
-        })?;
+        let (stream, socket) = connect_tcp(
+            "Robotiq URCap",
+            &config.host,
+            config.port,
+            config.reply_timeout,
+        )?;
+        let addr = socket.to_string();
         stream
             .set_read_timeout(Some(config.reply_timeout))
             .and_then(|()| stream.set_write_timeout(Some(config.reply_timeout)))
-            .and_then(|()| stream.set_nodelay(true))
             .map_err(|e| Error::io("setting up the Robotiq socket", &e))?;
         let writer = stream
             .try_clone()

@@ -4,11 +4,12 @@
 //! powers the arm on, releases its brakes and unlocks a protective stop.
 
 use std::io::{BufRead, BufReader, Write};
-use std::net::{TcpStream, ToSocketAddrs};
+use std::net::TcpStream;
 use std::time::{Duration, Instant};
 
 use super::modes::{RobotMode, SafetyMode};
 use crate::error::{Error, Result};
+use crate::rtde::connect_tcp;
 
 /// The Dashboard server's port.
 pub const DASHBOARD_PORT: u16 = 29999;
@@ -46,34 +47,8 @@ pub struct DashboardClient {
 impl DashboardClient {
     /// Connects to `host:port` and reads the welcome line; every wait at most `timeout`.
     pub fn connect(host: &str, port: u16, timeout: Duration) -> Result<Self> {
-        let peer = format!("{host}:{port}");
-        let addr = peer
-            .to_socket_addrs()
-            .map_err(|e| Error::Resolve {
-                host: host.into(),
-                message: e.to_string(),
-            })?
-            .next()
-            .ok_or_else(|| Error::Resolve {
-                host: host.into(),
-                message: "no address".into(),
-            })?;
-        let stream = TcpStream::connect_timeout(&addr, timeout).map_err(|e| {
-            if e.kind() == std::io::ErrorKind::TimedOut {
-                Error::ConnectTimeout {
-                    what: "UR Dashboard server",
-                    addr: peer.clone(),
-                    timeout_ms: timeout.as_millis() as u64,
-                }
-            } else {
-                Error::Connect {
-                    what: "UR Dashboard server",
-                    addr: peer.clone(),
-                    kind: e.kind(),
-                    message: e.to_string(),
-                }
-            }
-        })?;
+        let (stream, addr) = connect_tcp("UR Dashboard server", host, port, timeout)?;
+        let peer = addr.to_string();
         stream
             .set_read_timeout(Some(timeout))
             .and_then(|()| stream.set_write_timeout(Some(timeout)))
